@@ -1,0 +1,1 @@
+"""Simulated DLR hand: ROS-free plant core and the simulation nodes."""
