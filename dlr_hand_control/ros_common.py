@@ -1,0 +1,212 @@
+"""Shared ROS 2 plumbing of every node: QoS profiles, the Jazzy ``main`` shape, diagnostics.
+
+Nodes stay thin: they read parameters, build the ROS-free core objects, and wire topics with the
+profiles defined here, so that publishers, subscribers and the bag recorder agree on QoS.
+
+QoS, chosen on purpose (see docs/interfaces.md):
+
+* ``STATE_QOS`` -- 1 kHz state and command streams (``/hand/joint_states``,
+  ``/hand/motor_states``, ``/hand/motor_current_command``, ``/hand/controller/state``,
+  ``/glove/joint_states``): RELIABLE so the recorder can prove zero loss on loopback, VOLATILE
+  (no late-joiner replay of stale states), KEEP_LAST 10. Control subscribers use depth 1 so they
+  always act on the newest sample instead of draining a queue.
+* ``REFERENCE_QOS`` -- ``/hand/reference``: RELIABLE, KEEP_LAST 10, VOLATILE.
+* ``LATCHED_QOS`` -- slowly changing descriptions: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1.
+* ``/diagnostics`` and ``/clock`` use the ROS defaults (RELIABLE, VOLATILE, depth 10) like
+  the rest of the ROS ecosystem.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from typing import TYPE_CHECKING, Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Iterable, Sequence
+
+    from builtin_interfaces.msg import Time
+    from rclpy.node import Node
+
+STATE_QOS = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+)
+CONTROL_SUB_QOS = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+)
+REFERENCE_QOS = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+)
+LATCHED_QOS = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+)
+DEFAULT_QOS = QoSProfile(depth=10)
+
+OK = DiagnosticStatus.OK
+WARN = DiagnosticStatus.WARN
+ERROR = DiagnosticStatus.ERROR
+
+
+def stamp_to_ns(stamp: Time) -> int:
+    """Convert a ``builtin_interfaces/Time`` to integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(time_ns: int, stamp: Time | None = None) -> Time:
+    """Convert integer nanoseconds to a ``builtin_interfaces/Time`` (filled in place if given)."""
+    from builtin_interfaces.msg import Time as TimeMsg
+
+    out = TimeMsg() if stamp is None else stamp
+    out.sec, out.nanosec = divmod(int(time_ns), 1_000_000_000)
+    return out
+
+
+def diagnostic_status(
+    name: str,
+    level: int,
+    message: str,
+    values: Iterable[tuple[str, Any]] = (),
+    *,
+    hardware_id: str = 'dlr_hand',
+) -> DiagnosticStatus:
+    """Build one ``DiagnosticStatus`` with key/value pairs (values are formatted with ``str``)."""
+    status = DiagnosticStatus()
+    status.level = bytes([level]) if isinstance(level, int) else level
+    status.name = name
+    status.message = message
+    status.hardware_id = hardware_id
+    status.values = [KeyValue(key=str(key), value=_format_value(value)) for key, value in values]
+    return status
+
+
+def _format_value(value: Any) -> str:
+    if isinstance(value, float):
+        return f'{value:.6g}'
+    return str(value)
+
+
+class DiagnosticsPublisher:
+    """Publishes ``/diagnostics`` at about ``rate_hz`` from a callback returning statuses.
+
+    The callback runs in the node's executor, so it may read node state without locks.
+    """
+
+    def __init__(
+        self,
+        node: Node,
+        collect: Callable[[], Sequence[DiagnosticStatus]],
+        *,
+        rate_hz: float = 2.0,
+    ) -> None:
+        self._node = node
+        self._collect = collect
+        self._publisher = node.create_publisher(DiagnosticArray, '/diagnostics', DEFAULT_QOS)
+        self._timer = node.create_timer(1.0 / rate_hz, self._on_timer)
+
+    def _on_timer(self) -> None:
+        array = DiagnosticArray()
+        array.header.stamp = self._node.get_clock().now().to_msg()
+        array.status = list(self._collect())
+        self._publisher.publish(array)
+
+
+class RateCounter:
+    """Counts events and reports the achieved rate [Hz] over the last reporting window."""
+
+    def __init__(self) -> None:
+        self.total = 0
+        self._window_count = 0
+        self._window_start_s = time.monotonic()
+        self.rate_hz = 0.0
+
+    def tick(self, count: int = 1) -> None:
+        """Record ``count`` events."""
+        self.total += count
+        self._window_count += count
+
+    def roll(self) -> float:
+        """Close the window; return and remember the achieved rate [Hz] over it."""
+        now_s = time.monotonic()
+        elapsed_s = now_s - self._window_start_s
+        if elapsed_s > 0.0:
+            self.rate_hz = self._window_count / elapsed_s
+        self._window_count = 0
+        self._window_start_s = now_s
+        return self.rate_hz
+
+
+def run_node(
+    make_node: Callable[[], Node],
+    args: Sequence[str] | None = None,
+    *,
+    events_executor: bool = False,
+) -> int:
+    """Run one node the Jazzy way and return a process exit code.
+
+    ``rclpy.init()``, spin, handle Ctrl-C/SIGTERM and external shutdown, then destroy the node
+    and ``rclpy.try_shutdown()``. SIGTERM is turned into a clean shutdown so that ``kill``
+    finalises files (the bag recorder relies on this). A node whose constructor raises a
+    configuration error prints one clear line and exits with code 2.
+    """
+    rclpy.init(args=args)
+    node: Node | None = None
+    code = 0
+    previous_term = signal.getsignal(signal.SIGTERM)
+    signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+    try:
+        node = make_node()
+        executor: Any
+        if events_executor:
+            from rclpy.experimental import EventsExecutor
+
+            executor = EventsExecutor()
+        else:
+            executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as err:
+        # Configuration errors (our ConfigError subclasses ValueError) end the node at start
+        # with one line that names the parameter and the rule.
+        print(f'[FATAL] {err}', file=sys.stderr)
+        code = 2
+    finally:
+        signal.signal(signal.SIGTERM, previous_term)
+        if node is not None:
+            shutdown = getattr(node, 'on_shutdown', None)
+            if callable(shutdown):
+                shutdown()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+def _raise_keyboard_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def strip_ros_args(argv: Sequence[str]) -> list[str]:
+    """Remove ``--ros-args ...`` from ``argv`` so argparse can parse the rest (``--help``)."""
+    argv = list(argv)
+    if '--ros-args' in argv:
+        return argv[: argv.index('--ros-args')]
+    return argv
