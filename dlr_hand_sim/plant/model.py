@@ -261,10 +261,16 @@ class HandPlant:
         transmitted_nm = tendon_nm + c_t * (velocity[0] - velocity[1])
         # Unilateral stops of both bodies at once, shape (2 bodies, 4 surfaces, n joints).
         penetration = np.maximum(c.stop_sign * (c.stop_position - position[:, None, :]), 0.0)
-        touching = penetration > 0.0
-        k_stop = (c.stop_stiffness * touching).sum(axis=1)
-        c_stop = (c.stop_damping * touching).sum(axis=1) + c.body_damping
-        force = (c.stop_signed_stiffness * penetration).sum(axis=1) - c_stop * velocity
+        if penetration.any():
+            touching = penetration > 0.0
+            k_stop = np.add.reduce(c.stop_stiffness * touching, axis=1)
+            c_stop = np.add.reduce(c.stop_damping * touching, axis=1) + c.body_damping
+            force = np.add.reduce(c.stop_signed_stiffness * penetration, axis=1)
+            force -= c_stop * velocity
+        else:  # free motion, the common case: skip the reductions
+            k_stop = c.zero_stiffness
+            c_stop = c.body_damping
+            force = -c_stop * velocity
         force[0] += c.torque_per_amp * current - transmitted_nm
         force[1] += transmitted_nm
         if c.has_gravity:
@@ -382,6 +388,7 @@ class _StepConstants:
     stop_stiffness: FloatArray   # (2, 4, n)
     stop_signed_stiffness: FloatArray
     stop_damping: FloatArray
+    zero_stiffness: FloatArray   # (2, n) zeros
     has_gravity: bool
     gravity_torque: FloatArray
     gravity_phase: FloatArray
@@ -419,6 +426,7 @@ class _StepConstants:
             stop_stiffness=stiffness,
             stop_signed_stiffness=sign * stiffness,
             stop_damping=damping,
+            zero_stiffness=np.zeros((2, count)),
             has_gravity=bool(np.any(link.gravity_torque_nm != 0.0)),
             gravity_torque=link.gravity_torque_nm,
             gravity_phase=link.gravity_phase_rad,
