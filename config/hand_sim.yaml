@@ -8,7 +8,7 @@
 hand_sim:
   ros__parameters:
     plant:
-      substeps: 4  # [1] chosen: 0.25 ms substeps at 1 kHz, see docs/model.md
+      substeps: 2  # [1] chosen: 0.5 ms substeps at 1 kHz, see docs/model.md
       motor:
         torque_constant_nm_per_a: 0.009  # [N·m/A] Table 1 (K_I)
         rotor_inertia_kg_m2: 1.62e-07  # [kg·m²] Table 1 (J_m)

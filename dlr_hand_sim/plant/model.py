@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -30,6 +30,7 @@ if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
 BoolArray = np.ndarray[Any, np.dtype[np.bool_]]
+_FAR_RAD = 1e6
 
 
 @dataclass(frozen=True)
@@ -252,20 +253,54 @@ class HandPlant:
     def _mechanics(
         self, h: float, current: FloatArray, position: FloatArray, velocity: FloatArray
     ) -> tuple[FloatArray, FloatArray]:
-        """One linearly implicit Euler substep of the motor/link pair (see docs/model.md).
+        """One backward Euler substep of the motor/link pair (see docs/model.md).
 
         ``position`` and ``velocity`` are stacked (2, n): row 0 the motor, row 1 the link.
+        Every spring is piecewise linear, so the step is solved linearised in the mode (which
+        springs act, on which side) of the start; if the mode at the end differs -- a contact
+        made or released, the backlash closed -- it is solved again in the end's mode, which
+        then satisfies the backward Euler equations exactly and keeps the step dissipative.
         """
-        c = self._c
-        tendon_nm, k_t, c_t = self._transmission(position[0] - position[1])
-        transmitted_nm = tendon_nm + c_t * (velocity[0] - velocity[1])
+        mode = self._mode(position)
+        new_position, new_velocity = self._solve(h, current, position, velocity, mode)
+        end_mode = self._mode(new_position)
+        if not mode.same_as(end_mode):
+            new_position, new_velocity = self._solve(h, current, position, velocity, end_mode)
+        return new_position, new_velocity
+
+    def _mode(self, position: FloatArray) -> _Mode:
+        d, c = self._d, self._c
+        motor_minus_joint = position[0] - position[1]
+        magnitude = np.abs(motor_minus_joint) - d.half_gap
+        sign = np.copysign(magnitude > 0.0, motor_minus_joint)
+        touching = c.stop_sign * (c.stop_position - position[:, None, :]) > 0.0
+        return _Mode(sign, magnitude > d.slack_deflection, touching, bool(touching.any()))
+
+    def _solve(
+        self,
+        h: float,
+        current: FloatArray,
+        position: FloatArray,
+        velocity: FloatArray,
+        mode: _Mode,
+    ) -> tuple[FloatArray, FloatArray]:
+        d, c = self._d, self._c
+        # Tendon torque as the linear law of its mode: k·δ + τ0 (0 inside the backlash gap).
+        engaged = np.abs(mode.tendon_sign)
+        slack = mode.tendon_slack * engaged
+        k_t = engaged * d.stiff_taut + slack * (d.stiff_slack - d.stiff_taut)
+        offset_nm = mode.tendon_sign * (slack * d.slack_deflection * (d.stiff_taut - d.stiff_slack)
+                                        - k_t * d.half_gap)
+        c_t = engaged * c.tendon_damping
+        transmitted_nm = k_t * (position[0] - position[1]) + offset_nm + c_t * (
+            velocity[0] - velocity[1])
         # Unilateral stops of both bodies at once, shape (2 bodies, 4 surfaces, n joints).
-        penetration = np.maximum(c.stop_sign * (c.stop_position - position[:, None, :]), 0.0)
-        if penetration.any():
-            touching = penetration > 0.0
+        if mode.any_touching:
+            touching = mode.touching
             k_stop = np.add.reduce(c.stop_stiffness * touching, axis=1)
             c_stop = np.add.reduce(c.stop_damping * touching, axis=1) + c.body_damping
-            force = np.add.reduce(c.stop_signed_stiffness * penetration, axis=1)
+            signed_depth = c.stop_position - position[:, None, :]
+            force = np.add.reduce(c.stop_stiffness * signed_depth * touching, axis=1)
             force -= c_stop * velocity
         else:  # free motion, the common case: skip the reductions
             k_stop = c.zero_stiffness
@@ -375,6 +410,23 @@ class HandPlant:
         return total
 
 
+class _Mode(NamedTuple):
+    """Which piece of every piecewise-linear spring acts (see ``HandPlant._mechanics``)."""
+
+    tendon_sign: FloatArray   # (n,) +1/-1 engaged on that side, 0 inside the backlash gap
+    tendon_slack: BoolArray   # (n,) one tendon slack (torque beyond 2·T0·r0)
+    touching: BoolArray       # (2, 4, n) stops, limits and obstacles in contact
+    any_touching: bool
+
+    def same_as(self, other: _Mode) -> bool:
+        if not (np.array_equal(self.tendon_sign, other.tendon_sign)
+                and np.array_equal(self.tendon_slack, other.tendon_slack)):
+            return False
+        if not (self.any_touching or other.any_touching):
+            return True
+        return bool(np.array_equal(self.touching, other.touching))
+
+
 @dataclass(frozen=True)
 class _StepConstants:
     """Arrays laid out for the stacked (motor, link) substep; built once per plant."""
@@ -386,9 +438,9 @@ class _StepConstants:
     stop_position: FloatArray    # (2, 4, n) surfaces: motor stops, then limits and obstacles
     stop_sign: FloatArray        # (2, 4, n) +1 for a lower surface, -1 for an upper one
     stop_stiffness: FloatArray   # (2, 4, n)
-    stop_signed_stiffness: FloatArray
     stop_damping: FloatArray
     zero_stiffness: FloatArray   # (2, n) zeros
+    tendon_damping: FloatArray   # (n,) B_t
     has_gravity: bool
     gravity_torque: FloatArray
     gravity_phase: FloatArray
@@ -404,6 +456,8 @@ class _StepConstants:
             [link.lower_limit_rad, link.upper_limit_rad,
              env.lower_obstacle_rad, env.upper_obstacle_rad],
         ])
+        # "No surface" is ±inf in the parameters; a far finite value keeps k·(P − q)·0 at 0.
+        position = np.clip(position, -_FAR_RAD, _FAR_RAD)
         sign = np.broadcast_to(np.array([1.0, -1.0, 1.0, -1.0])[None, :, None],
                                position.shape).copy()
         stiffness = np.array([
@@ -424,9 +478,9 @@ class _StepConstants:
             stop_position=position,
             stop_sign=sign,
             stop_stiffness=stiffness,
-            stop_signed_stiffness=sign * stiffness,
             stop_damping=damping,
             zero_stiffness=np.zeros((2, count)),
+            tendon_damping=params.transmission.tendon_damping_nm_s_per_rad,
             has_gravity=bool(np.any(link.gravity_torque_nm != 0.0)),
             gravity_torque=link.gravity_torque_nm,
             gravity_phase=link.gravity_phase_rad,

@@ -53,7 +53,7 @@ _DEG = math.pi / 180.0
 
 #: Every plant parameter. ``per_joint`` ones may be overridden per joint.
 PARAM_SPECS: tuple[ParamSpec, ...] = (
-    _spec('substeps', 4, '1', 1, 1000, 'chosen: 0.25 ms substeps at 1 kHz, see docs/model.md',
+    _spec('substeps', 2, '1', 1, 1000, 'chosen: 0.5 ms substeps at 1 kHz, see docs/model.md',
           per_joint=False, integer=True),
     # Motor (BLDC of the artificial muscle), Table 1.
     _spec('motor.torque_constant_nm_per_a', 9.0e-3, 'N·m/A', 1e-6, 1.0, 'Table 1 (K_I)'),
