@@ -26,8 +26,9 @@ pytest: venv
 
 test: lint typecheck pytest
 
+# Until the full teleoperation demo lands, the demo is the plant characterisation.
 demo: venv
-	$(BIN)/dlr-hand demo
+	$(BIN)/dlr-hand plant-report
 
 bench: venv
 	$(BIN)/python -m bench
