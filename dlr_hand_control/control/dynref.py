@@ -1,0 +1,85 @@
+"""The dynamic variable reference of section 6 / Fig. 7(b), vectorised over joints.
+
+The sliding mode law makes the *motor* follow its reference; between motor and joint lie about
+2° of backlash and the tendon's stretch, so the joint would stop short by that much. The motor
+reference is therefore the joint reference plus a correction ``c`` that integrates the error
+between the target and the joint (PSD) angle::
+
+    dc/dt = clip(k·(θ_d - θ), -rate_max, rate_max),   |c| <= c_max
+
+so the joint reaches θ_d exactly and the motor ends beyond it (above it after a move up), as
+the paper's Fig. 7(b) shows. The rate limit keeps the correction from driving the motor
+across the backlash violently; the bound (backlash + expected compliance) keeps it from running
+away when the joint cannot move (blocked, saturated). The integration is frozen while the
+current saturates (anti-windup) and outside free motion.
+
+Disabled (``--no-backlash-compensation``), the correction only carries the offset that makes a
+start or a return to free motion bumpless, and that offset returns to zero at the rate limit:
+the motor then simply follows θ_d.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from dlr_hand_control.control.arrays import BoolArray, FloatArray
+
+
+@dataclass(frozen=True)
+class DynamicReferenceArrays:
+    """Settings of every joint (arrays of shape (n,)); ``enabled`` False = no correction."""
+
+    enabled: BoolArray
+    gain_per_s: FloatArray
+    max_rate_rad_s: FloatArray
+    max_correction_rad: FloatArray
+
+
+class CorrectionStep(NamedTuple):
+    """New correction [rad] and its rate this cycle [rad/s]."""
+
+    correction_rad: FloatArray
+    rate_rad_s: FloatArray
+
+
+def update_correction(
+    settings: DynamicReferenceArrays,
+    correction_rad: FloatArray,
+    target_rad: FloatArray,
+    joint_angle_rad: FloatArray,
+    active: BoolArray,
+    dt_s: float,
+) -> CorrectionStep:
+    """Integrate the joint error into the motor-reference correction.
+
+    Args:
+        settings: Gain, rate limit and bound.
+        correction_rad: Present correction c [rad].
+        target_rad: θ_d [rad].
+        joint_angle_rad: θ, the PSD joint angle [rad].
+        active: Joints whose correction may integrate this cycle (free motion, not saturated).
+        dt_s: Period [s].
+    """
+    limit = settings.max_rate_rad_s
+    integrate = np.clip(settings.gain_per_s * (target_rad - joint_angle_rad), -limit, limit)
+    # Disabled: only the bumpless alignment is carried, and it returns to 0 at the rate limit.
+    to_zero = np.clip(-correction_rad / dt_s, -limit, limit)
+    rate = np.where(settings.enabled, np.where(active, integrate, 0.0), to_zero)
+    bound = settings.max_correction_rad
+    new = np.clip(correction_rad + dt_s * rate, -bound, bound)
+    return CorrectionStep(new, (new - correction_rad) / dt_s)
+
+
+def aligned_correction(
+    settings: DynamicReferenceArrays, motor_angle_rad: FloatArray, target_rad: FloatArray
+) -> FloatArray:
+    """The correction that puts the motor reference on the measured motor angle (bumpless).
+
+    Clipped to the bound (a larger offset is closed by the sliding mode law).
+    """
+    bound = settings.max_correction_rad
+    result: FloatArray = np.clip(motor_angle_rad - target_rad, -bound, bound)
+    return result
