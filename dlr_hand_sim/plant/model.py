@@ -144,6 +144,7 @@ class HandPlant:
         )
         self._dip_index = np.asarray(params.dip_driver_index, dtype=np.intp)
         self._c = _StepConstants.build(params, self._d)
+        self._sensor_flags = _SensorFlags.build(params, self._d)
         self._electrical_cache: tuple[float, _ElectricalStep] | None = None
 
     @property
@@ -229,9 +230,10 @@ class HandPlant:
         current = state.current_a
         position = np.stack((state.motor_angle_rad, state.joint_angle_rad))
         velocity = np.stack((state.motor_velocity_rad_s, state.joint_velocity_rad_s))
+        mode = self._mode(position)
         for _ in range(self.params.substeps):
             current = electrical.advance(current, command, velocity[0])
-            position, velocity = self._mechanics(h, current, position, velocity)
+            position, velocity, mode = self._mechanics(h, current, position, velocity, mode)
         new_state = PlantState(
             time_ns=state.time_ns + round(dt_s * 1e9),
             step_count=state.step_count + 1,
@@ -251,8 +253,13 @@ class HandPlant:
         return cached[1]
 
     def _mechanics(
-        self, h: float, current: FloatArray, position: FloatArray, velocity: FloatArray
-    ) -> tuple[FloatArray, FloatArray]:
+        self,
+        h: float,
+        current: FloatArray,
+        position: FloatArray,
+        velocity: FloatArray,
+        mode: _Mode,
+    ) -> tuple[FloatArray, FloatArray, _Mode]:
         """One backward Euler substep of the motor/link pair (see docs/model.md).
 
         ``position`` and ``velocity`` are stacked (2, n): row 0 the motor, row 1 the link.
@@ -260,13 +267,14 @@ class HandPlant:
         springs act, on which side) of the start; if the mode at the end differs -- a contact
         made or released, the backlash closed -- it is solved again in the end's mode, which
         then satisfies the backward Euler equations exactly and keeps the step dissipative.
+        ``mode`` is the mode of ``position``; the mode of the result is returned with it.
         """
-        mode = self._mode(position)
         new_position, new_velocity = self._solve(h, current, position, velocity, mode)
         end_mode = self._mode(new_position)
         if not mode.same_as(end_mode):
             new_position, new_velocity = self._solve(h, current, position, velocity, end_mode)
-        return new_position, new_velocity
+            end_mode = self._mode(new_position)
+        return new_position, new_velocity, end_mode
 
     def _mode(self, position: FloatArray) -> _Mode:
         d, c = self._d, self._c
@@ -350,21 +358,30 @@ class HandPlant:
         tendon_nm, _, c_t = self._transmission(state.motor_angle_rad - state.joint_angle_rad)
         transmitted_nm = tendon_nm + c_t * (state.motor_velocity_rad_s
                                             - state.joint_velocity_rad_s)
-        step = d.hall_step
-        motor_angle = np.where(step > 0, np.round(state.motor_angle_rad / np.where(
-            step > 0, step, 1.0)) * step, state.motor_angle_rad)
-        joint_angle = state.joint_angle_rad + sensors.psd_offset_rad
-        torque = transmitted_nm + sensors.torque_offset_nm
+        flags = self._sensor_flags
+        motor_angle = state.motor_angle_rad
+        if flags.quantised:
+            quantum = d.hall_step
+            motor_angle = np.where(quantum > 0, np.round(motor_angle / flags.safe_quantum)
+                                   * quantum, motor_angle)
+        joint_angle = state.joint_angle_rad
+        torque = transmitted_nm
+        if flags.offsets:
+            joint_angle = joint_angle + sensors.psd_offset_rad
+            torque = torque + sensors.torque_offset_nm
         if self._noisy:
             rng = np.random.default_rng((self.params.noise_seed, state.step_count))
             motor_angle = motor_angle + sensors.hall_noise_std_rad * rng.standard_normal(count)
             joint_angle = joint_angle + sensors.psd_noise_std_rad * rng.standard_normal(count)
             torque = torque + sensors.torque_noise_std_nm * rng.standard_normal(count)
-        env_nm, _, c_e = _unilateral(
-            state.joint_angle_rad, env.lower_obstacle_rad, env.upper_obstacle_rad,
-            env.stiffness_nm_per_rad, env.damping_nm_s_per_rad)
-        # Newton's third law: what the obstacle does to the link, the finger does back.
-        env_on_obstacle = c_e * state.joint_velocity_rad_s - env_nm
+        if flags.obstacles:
+            env_nm, _, c_e = _unilateral(
+                state.joint_angle_rad, env.lower_obstacle_rad, env.upper_obstacle_rad,
+                env.stiffness_nm_per_rad, env.damping_nm_s_per_rad)
+            # Newton's third law: what the obstacle does to the link, the finger does back.
+            env_on_obstacle = c_e * state.joint_velocity_rad_s - env_nm
+        else:
+            env_on_obstacle = np.zeros(count)
         return Measurement(
             stamp_ns=state.time_ns,
             motor_angle_rad=motor_angle,
@@ -408,6 +425,27 @@ class HandPlant:
             + np.maximum(q_j - env.upper_obstacle_rad, 0.0) ** 2)
         total: FloatArray = kinetic + magnetic + tendon + stops + limits + contact
         return total
+
+
+class _SensorFlags(NamedTuple):
+    """Which optional sensor effects are configured, so ``measure`` skips the others."""
+
+    quantised: bool
+    safe_quantum: FloatArray
+    offsets: bool
+    obstacles: bool
+
+    @staticmethod
+    def build(params: PlantParams, d: _Derived) -> _SensorFlags:
+        sensors, env = params.sensors, params.environment
+        return _SensorFlags(
+            quantised=bool(np.any(d.hall_step > 0)),
+            safe_quantum=np.where(d.hall_step > 0, d.hall_step, 1.0),
+            offsets=bool(np.any(sensors.psd_offset_rad != 0)
+                         or np.any(sensors.torque_offset_nm != 0)),
+            obstacles=bool(np.any(np.isfinite(env.lower_obstacle_rad))
+                           or np.any(np.isfinite(env.upper_obstacle_rad))),
+        )
 
 
 class _Mode(NamedTuple):
