@@ -15,7 +15,9 @@ values in ``position``; ``velocity`` and ``effort`` stay empty. Fields and units
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from enum import IntEnum
+from functools import lru_cache
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -63,3 +65,80 @@ def decode_state(names: Sequence[str], values: Sequence[float]) -> dict[str, dic
         if joint and field in FIELDS:
             decoded.setdefault(joint, {})[field] = float(value)
     return decoded
+
+
+class EncodedMode(IntEnum):
+    """The values of the ``mode`` field."""
+
+    FREE = 0
+    CONTACT = 1
+
+
+class ControllerStateRows(NamedTuple):
+    """Many decoded messages with the same names; arrays are ``(messages, joints)``."""
+
+    joints: tuple[str, ...]
+    mode: np.ndarray
+    """:class:`EncodedMode` values as int8 (0 free, 1 contact)."""
+    theta_d_rad: np.ndarray
+    theta_dot_d_rad_s: np.ndarray
+    tau_d_nm: np.ndarray
+    s: np.ndarray
+    u_a: np.ndarray
+
+
+@lru_cache(maxsize=64)
+def layout(names: tuple[str, ...]) -> tuple[tuple[str, ...], np.ndarray]:
+    """Joints (in message order) and the ``(joints, 6)`` index of each field in ``position``.
+
+    Raises:
+        ValueError: A name is not ``<joint>/<field>`` with a known field, a field is given
+            twice, or a joint lacks one of the six fields.
+    """
+    joints: dict[str, dict[str, int]] = {}
+    for index, name in enumerate(names):
+        joint, sep, field = name.rpartition('/')
+        if not sep or not joint or field not in FIELDS:
+            msg = (f'controller state name {name!r} is not <joint>/<field> with field in '
+                   f'{", ".join(FIELDS)}')
+            raise ValueError(msg)
+        fields = joints.setdefault(joint, {})
+        if field in fields:
+            msg = f'controller state names {joint}/{field} twice'
+            raise ValueError(msg)
+        fields[field] = index
+    order = tuple(joints)
+    table = np.empty((len(order), len(FIELDS)), dtype=np.int64)
+    for row, joint in enumerate(order):
+        missing = [f for f in FIELDS if f not in joints[joint]]
+        if missing:
+            msg = f'controller state for {joint} lacks {", ".join(missing)}'
+            raise ValueError(msg)
+        table[row] = [joints[joint][f] for f in FIELDS]
+    return order, table
+
+
+def decode_rows(names: Sequence[str], values: Any) -> ControllerStateRows:
+    """Decode many messages sharing ``names`` at once; ``values`` is ``(messages, len(names))``.
+
+    Used by the analysis on whole recordings (no per-message Python).
+
+    Raises:
+        ValueError: Malformed names (see :func:`layout`) or a shape mismatch.
+    """
+    array = np.asarray(values, dtype=np.float64)
+    key = tuple(names)
+    if array.ndim != 2 or array.shape[1] != len(key):
+        msg = f'controller state values of shape {array.shape} for {len(key)} names'
+        raise ValueError(msg)
+    joints, table = layout(key)
+    picked = array[:, table]  # (messages, joints, 6)
+    return ControllerStateRows(
+        joints=joints,
+        mode=np.rint(picked[:, :, 0]).astype(np.int8),
+        theta_d_rad=picked[:, :, 1],
+        theta_dot_d_rad_s=picked[:, :, 2],
+        tau_d_nm=picked[:, :, 3],
+        s=picked[:, :, 4],
+        u_a=picked[:, :, 5],
+    )
