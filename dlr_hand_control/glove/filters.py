@@ -14,8 +14,8 @@ with numpy; none loops over joints in Python.
   ``(x_k - x_{k-1}) / dt`` smoothed by a first-order low-pass.
 * :class:`RateLimiter` -- makes a reference that a joint can physically follow: per step of
   ``period_s`` the speed is at most ``max_speed`` and changes by at most
-  ``max_accel * period_s``; approaching a target it brakes along ``v = sqrt(2 a |gap|)`` so it
-  does not overshoot. While both limits are inactive it reproduces its input exactly.
+  ``max_accel * period_s``; approaching a target it brakes along the discrete braking curve
+  (about ``sqrt(2 a |gap|)``) so it does not overshoot. While both limits are inactive it reproduces its input exactly.
 """
 
 from __future__ import annotations
@@ -163,8 +163,9 @@ class RateLimiter:
     """Speed- and acceleration-limited follower of a target, stepped every ``period_s``.
 
     With ``L = y_{k-1} - r_{k-1}`` the lag behind the target and ``v_y = (y_k - y_{k-1}) / T``
-    the target's own speed, the desired speed is ``v_y + sign(L) min(|L| / T, sqrt(2 a |L|))``
-    (close the lag in one step, or no faster than one can still brake within it), then clipped
+    the target's own speed, the desired speed is ``v_y + sign(L) min(|L| / T, v_b(|L|))``
+    (close the lag in one step, or no faster than one can still brake within it, see
+    :meth:`braking_speed`), then clipped
     to ``±a T`` around the previous speed and to ``±v_max``; ``r_k = r_{k-1} + v T``.
     """
 
@@ -183,13 +184,23 @@ class RateLimiter:
         self.velocity = np.zeros_like(self.position)
         self._target = None
 
+    def braking_speed(self, gap: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Highest speed from which a stop within ``gap`` is possible in discrete steps.
+
+        Slowing by ``a T`` per step from ``v = m a T`` covers ``a T^2 m (m + 1) / 2`` including
+        the current step; solving for ``m`` gives ``v = a T (sqrt(1/4 + 2 gap / (a T^2)) - 1/2)``
+        (the continuous ``sqrt(2 a gap)`` would overshoot by up to ``v T / 2``).
+        """
+        step = self.max_accel * self.period_s
+        return step * (np.sqrt(0.25 + 2.0 * gap / (step * self.period_s)) - 0.5)
+
     def step(self, target: NDArray[np.float64]) -> NDArray[np.float64]:
         """Next limited position for ``target``; sets :attr:`limited` when a limit acted."""
         period = self.period_s
         previous_target = target if self._target is None else self._target
         lag = previous_target - self.position
         target_speed = (target - previous_target) / period
-        catch_up = np.minimum(np.abs(lag) / period, np.sqrt(2.0 * self.max_accel * np.abs(lag)))
+        catch_up = np.minimum(np.abs(lag) / period, self.braking_speed(np.abs(lag)))
         desired = target_speed + np.sign(lag) * catch_up
         step_accel = self.max_accel * period
         speed = np.clip(desired, self.velocity - step_accel, self.velocity + step_accel)

@@ -115,7 +115,7 @@ class HandMapping:
         def place(joint: str, item: str = '') -> str:
             if where is not None:
                 return where(joint, item)
-            return f'mapping.{joint}.{item}' if item else f'mapping.{joint}'
+            return '.'.join(part for part in ('mapping', joint, item) if part)
 
         joints = tuple(joint_names)
         unknown = [joint for joint in rows if joint not in joints]
@@ -123,16 +123,12 @@ class HandMapping:
             msg = (f'{place(unknown[0])}: {unknown[0]!r} is not a hand joint '
                    f'(expected one of {", ".join(joints)})')
             raise GloveError(msg)
-        missing = [joint for joint in joints if joint not in rows]
-        if missing:
-            msg = (f'{place(missing[0])}: no mapping row for hand joint(s) {", ".join(missing)} '
-                   f'of glove profile {profile.name!r}; give each its sensors and weights, or '
-                   'sensors: [] and an offset_rad to hold it still')
-            raise GloveError(msg)
         matrix = np.zeros((len(joints), profile.size))
         offset = np.zeros(len(joints))
         for row_index, joint in enumerate(joints):
-            row = rows[joint]
+            row = rows.get(joint)
+            if row is None:
+                continue
             for sensor_name, weight in zip(row.sensors, row.weights, strict=True):
                 if not profile.has_sensor(sensor_name):
                     msg = (f'{place(joint, "sensors")}: {sensor_name!r} is not a sensor of '
@@ -145,8 +141,19 @@ class HandMapping:
                     raise GloveError(msg)
                 matrix[row_index, column] = weight
             offset[row_index] = row.offset_rad
+        missing = [joint for joint in joints if joint not in rows]
+        if missing:
+            msg = (f'{where_missing(place)}: no mapping row for hand joint(s) '
+                   f'{", ".join(missing)} of glove profile {profile.name!r}; give each its '
+                   'sensors and weights, or only an offset_rad to hold it still')
+            raise GloveError(msg)
         return cls(joint_names=joints, sensor_names=profile.sensor_names, matrix=matrix,
                    offset_rad=offset)
+
+
+def where_missing(place: Callable[[str, str], str]) -> str:
+    """The place of the whole mapping (for a missing row): ``place`` of the parent key."""
+    return place('', '').rstrip('.')
 
 
 def row_from_values(joint: str, sensors: Any, weights: Any, offset_rad: Any) -> MappingRow:

@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dlr_hand_control.glove.errors import GloveError
+from dlr_hand_control.glove.errors import GloveError, GloveFileError
 from dlr_hand_control.glove.yamlio import YamlDoc, load_yaml
 
 if TYPE_CHECKING:
@@ -241,8 +241,11 @@ def load_profile(path: str | Path) -> GloveProfile:
         from dlr_hand_control.glove.mapping import HandMapping, rows_from_yaml
 
         rows = rows_from_yaml(doc, (*base, 'mapping'), body['mapping'])
-        HandMapping.from_rows(rows, profile, where=lambda joint, item: doc.where(
-            (*base, 'mapping', joint, item) if item else (*base, 'mapping', joint)))
+        try:
+            HandMapping.from_rows(rows, profile, where=lambda joint, item: doc.where(
+                tuple(part for part in (*base, 'mapping', joint, item) if part)))
+        except GloveError as err:
+            raise GloveFileError(str(err)) from err
         profile = GloveProfile(name=name, description=description, sensors=tuple(sensors),
                                poses=poses, mapping_rows=rows, source=str(doc.path))
     return profile
@@ -352,7 +355,7 @@ def config_roots() -> tuple[Path, ...]:
         from ament_index_python.packages import get_package_share_directory
 
         roots.append(Path(get_package_share_directory('dlr_hand_control', print_warning=False)))
-    except (ImportError, LookupError, ValueError):
+    except (ImportError, LookupError, OSError, ValueError):
         pass
     roots.append(Path(__file__).resolve().parents[2])
     return tuple(roots)

@@ -43,7 +43,7 @@ class MotionKind(IntEnum):
     POWER_GRASP = 1  #: open -> fist (power grasp) -> hold -> release
     PINCH = 2  #: precision pinch of thumb and index, then release
     POINT = 3  #: index pointing, the others curled
-    WAVE = 4  #: fingers curl one after the other, twice (a ripple)
+    WAVE = 4  #: fingers half curl one after the other, twice (a ripple)
     TAPPING = 5  #: index taps the thumb four times
     SEQUENCE = 6  #: the motions named in ``sequence``, one after the other
     CALIBRATION = 7  #: the calibration poses (or follows the prompts of calibrate-glove)
@@ -157,7 +157,7 @@ class KeyframeTrajectory:
         self.duration_ns = t_ns + move_ns
 
 
-def curl_finger(profile: GloveProfile, finger: str, amount: float = 0.7) -> NDArray[np.float64]:
+def curl_finger(profile: GloveProfile, finger: str, amount: float = 0.5) -> NDArray[np.float64]:
     """The flat pose with one finger's flexion sensors ``amount`` of the way to the fist."""
     pose = profile.pose('flat')
     fist = profile.pose('fist')
@@ -197,9 +197,9 @@ def _wave(profile: GloveProfile, scale: float) -> list[Keyframe]:
                if profile.sensors_of(finger, SensorKind.FLEXION)]
     frames = [Keyframe(flat, 0.0, 0.3 * scale, 'open')]
     for _ in range(2):
-        frames.extend(Keyframe(curl_finger(profile, finger), 0.35 * scale, 0.0, 'wave')
+        frames.extend(Keyframe(curl_finger(profile, finger), 0.6 * scale, 0.0, 'wave')
                       for finger in fingers)
-        frames.append(Keyframe(flat, 0.35 * scale, 0.0, 'wave'))
+        frames.append(Keyframe(flat, 0.6 * scale, 0.0, 'wave'))
     frames.append(Keyframe(flat, 0.0, 0.3 * scale, 'open'))
     return frames
 
@@ -217,9 +217,9 @@ def _tapping(profile: GloveProfile, scale: float) -> list[Keyframe]:
 
 
 def _calibration(profile: GloveProfile, scale: float) -> list[Keyframe]:
-    frames = [Keyframe(profile.pose(name), 0.8 * scale, 2.5 * scale, f'calibration_{name}')
+    frames = [Keyframe(profile.pose(name), 1.2 * scale, 2.5 * scale, f'calibration_{name}')
               for name in CALIBRATION_POSES]
-    frames.append(Keyframe(profile.pose('flat'), 0.8 * scale, 0.2 * scale, 'open'))
+    frames.append(Keyframe(profile.pose('flat'), 1.2 * scale, 0.2 * scale, 'open'))
     return frames
 
 
@@ -337,7 +337,7 @@ class MotionSource:
         """A non-looping motion has played out (polling goes on returning its final pose)."""
         return self.trajectory.finished(t_ns)
 
-    def go_to_pose(self, pose: str, t_ns: int, *, move_s: float = 0.8) -> str:
+    def go_to_pose(self, pose: str, t_ns: int, *, move_s: float = 1.2) -> str:
         """Follow a calibration prompt: move to the profile pose ``pose`` from wherever the
         glove is now (minimum jerk, no jump) and stay. Returns the new phase name.
 
