@@ -20,10 +20,16 @@ def frozen(values: Any, count: int | None = None) -> FloatArray:
     return array
 
 
+def clip(values: Any, lower: Any, upper: Any) -> FloatArray:
+    """``min(max(values, lower), upper)``; np.clip's dispatch costs more than the work here."""
+    result: FloatArray = np.minimum(np.maximum(values, lower), upper)
+    return result
+
+
 def sign_or_saturation(surface: FloatArray, width: FloatArray) -> FloatArray:
     """``sgn(s)`` where ``width`` is 0, ``sat(s / width)`` where ``width`` > 0."""
     safe = np.where(width > 0.0, width, 1.0)
-    saturated = np.clip(surface / safe, -1.0, 1.0)
+    saturated = clip(surface / safe, -1.0, 1.0)
     result: FloatArray = np.where(width > 0.0, saturated, np.sign(surface))
     return result
 

@@ -26,7 +26,13 @@ from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
 
 import numpy as np
 
-from dlr_hand_control.control.arrays import BoolArray, FloatArray, IntArray, low_pass_coefficient
+from dlr_hand_control.control.arrays import (
+    BoolArray,
+    FloatArray,
+    IntArray,
+    clip,
+    low_pass_coefficient,
+)
 from dlr_hand_control.control.dynref import aligned_correction, update_correction
 from dlr_hand_control.control.impedance import (
     ImpedanceInput,
@@ -174,24 +180,33 @@ def _as_joint_array(value: object, count: int) -> tuple[FloatArray, BoolArray]:
     return array, finite
 
 
+def _read_fields(source: object, names: tuple[str, ...], count: int
+                 ) -> tuple[list[FloatArray], BoolArray]:
+    """The ``names`` attributes of ``source`` as (n,) arrays (non-finite entries zeroed) and
+    the per-joint mask of all-finite; one stacked check in the common, well-formed case."""
+    try:
+        block = np.array([getattr(source, name, None) for name in names], dtype=np.float64)
+    except (TypeError, ValueError):
+        block = None
+    if block is None or block.shape != (len(names), count):
+        pairs = [_as_joint_array(getattr(source, name, None), count) for name in names]
+        every: BoolArray = np.logical_and.reduce([ok for _, ok in pairs])
+        return [array for array, _ in pairs], every
+    finite = np.isfinite(block)
+    ok = finite.all(axis=0)
+    if not ok.all():
+        block = np.where(finite, block, 0.0)
+    return list(block), ok
+
+
 def _read_measurement(measurement: MeasurementLike, count: int
                       ) -> tuple[ControllerInput, BoolArray]:
-    values = []
-    ok = np.ones(count, dtype=bool)
-    for name in ControllerInput._fields:
-        array, finite = _as_joint_array(getattr(measurement, name, None), count)
-        values.append(array)
-        ok &= finite
+    values, ok = _read_fields(measurement, ControllerInput._fields, count)
     return ControllerInput(*values), ok
 
 
 def _read_reference(reference: JointReference, count: int) -> tuple[JointReference, BoolArray]:
-    values = []
-    ok = np.ones(count, dtype=bool)
-    for name in JointReference._fields:
-        array, finite = _as_joint_array(getattr(reference, name, None), count)
-        values.append(array)
-        ok &= finite
+    values, ok = _read_fields(reference, JointReference._fields, count)
     return JointReference(*values), ok
 
 
@@ -207,6 +222,16 @@ def _select(mask: BoolArray, chosen: ControllerState, other: ControllerState
                                        in zip(chosen[1:], other[1:], strict=True)))
 
 
+class _FilterWeights(NamedTuple):
+    """``1 - exp(-dt/T)`` of every first-order filter of the step."""
+
+    motor_acceleration: FloatArray
+    joint_velocity: FloatArray
+    joint_acceleration: FloatArray
+    observer_acceleration: FloatArray
+    blend: FloatArray
+
+
 class ParallelController:
     """Sliding mode position control, impedance torque control and the parallel observer.
 
@@ -218,6 +243,19 @@ class ParallelController:
         self.config = config
         self._c = config.arrays
         self._n = config.joint_count
+        self._weights: tuple[float, _FilterWeights] | None = None
+
+    def _filter_weights(self, dt_s: float) -> _FilterWeights:
+        """Low-pass weights for this period (cached: the period rarely changes)."""
+        cached = self._weights
+        if cached is None or cached[0] != dt_s:
+            c = self._c
+            cached = (dt_s, _FilterWeights(*(low_pass_coefficient(dt_s, constant) for constant in (
+                c.smc_acceleration_time_constant_s, c.joint_velocity_time_constant_s,
+                c.joint_acceleration_time_constant_s, c.observer_acceleration_time_constant_s,
+                c.blend_time_constant_s))))
+            self._weights = cached
+        return cached[1]
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -324,23 +362,20 @@ class ParallelController:
     def _cycle(self, state: ControllerState, meas: ControllerInput, ref: JointReference,
                dt_s: float) -> tuple[FloatArray, ControllerState, ControllerStatus]:
         c = self._c
+        weights = self._filter_weights(dt_s)
         motor_acc = estimate_acceleration(
             meas.motor_velocity_rad_s, state.motor_velocity_rad_s,
-            state.motor_acceleration_rad_s2, dt_s,
-            low_pass_coefficient(dt_s, c.smc_acceleration_time_constant_s))
+            state.motor_acceleration_rad_s2, dt_s, weights.motor_acceleration)
         # The link rings on a stiff obstacle far above the loop's Nyquist frequency; B_d (large)
         # must not act on that ringing, so the impedance law sees a low-passed joint speed.
-        joint_speed = state.filtered_joint_velocity_rad_s + low_pass_coefficient(
-            dt_s, c.joint_velocity_time_constant_s) * (
-                meas.joint_velocity_rad_s - state.filtered_joint_velocity_rad_s)
+        joint_speed = state.filtered_joint_velocity_rad_s + weights.joint_velocity * (
+            meas.joint_velocity_rad_s - state.filtered_joint_velocity_rad_s)
         joint_acc = estimate_acceleration(
             joint_speed, state.filtered_joint_velocity_rad_s,
-            state.joint_acceleration_rad_s2, dt_s,
-            low_pass_coefficient(dt_s, c.joint_acceleration_time_constant_s))
+            state.joint_acceleration_rad_s2, dt_s, weights.joint_acceleration)
         observer_acc = estimate_acceleration(
             meas.joint_velocity_rad_s, state.joint_velocity_rad_s,
-            state.observer_acceleration_rad_s2, dt_s,
-            low_pass_coefficient(dt_s, c.observer_acceleration_time_constant_s))
+            state.observer_acceleration_rad_s2, dt_s, weights.observer_acceleration)
         # The link's own inertia is not contact: subtract it (backlash impacts, see observer).
         contact_torque = meas.joint_torque_nm - c.observer_link_inertia_kg_m2 * observer_acc
         decision = observe(c.observer, state.observer, contact_torque, ref.position_rad,
@@ -367,15 +402,14 @@ class ParallelController:
         limit = c.current_limit_a
         # First-order low pass from the previous command while the blend window is open; it
         # filters the *saturated* law output, so one cycle moves at most (1 - e^(-dt/T))·2·limit.
-        bounded = np.clip(law, -limit, limit)
-        smoothed = state.command_a + low_pass_coefficient(dt_s, c.blend_time_constant_s) * (
-            bounded - state.command_a)
+        bounded = clip(law, -limit, limit)
+        smoothed = state.command_a + weights.blend * (bounded - state.command_a)
         unsaturated = np.where(blend > 0.0, smoothed, law)
-        command = np.clip(unsaturated, -limit, limit)
+        command = clip(unsaturated, -limit, limit)
         saturated = np.abs(unsaturated) > limit
         integrator = np.where(contact, update_integrator(
             c.impedance, integrator, imp.torque_error_nm, imp.current_a,
-            np.clip(imp.current_a, -limit, limit), dt_s), 0.0)
+            clip(imp.current_a, -limit, limit), dt_s), 0.0)
         new_state = ControllerState(
             observer=decision.state,
             correction_rad=step.correction_rad,

@@ -25,7 +25,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from dlr_hand_control.control.arrays import BoolArray, FloatArray
+from dlr_hand_control.control.arrays import BoolArray, FloatArray, clip
 
 
 @dataclass(frozen=True)
@@ -64,12 +64,12 @@ def update_correction(
         dt_s: Period [s].
     """
     limit = settings.max_rate_rad_s
-    integrate = np.clip(settings.gain_per_s * (target_rad - joint_angle_rad), -limit, limit)
+    integrate = clip(settings.gain_per_s * (target_rad - joint_angle_rad), -limit, limit)
     # Disabled: only the bumpless alignment is carried, and it returns to 0 at the rate limit.
-    to_zero = np.clip(-correction_rad / dt_s, -limit, limit)
+    to_zero = clip(-correction_rad / dt_s, -limit, limit)
     rate = np.where(settings.enabled, np.where(active, integrate, 0.0), to_zero)
     bound = settings.max_correction_rad
-    new = np.clip(correction_rad + dt_s * rate, -bound, bound)
+    new = clip(correction_rad + dt_s * rate, -bound, bound)
     return CorrectionStep(new, (new - correction_rad) / dt_s)
 
 
@@ -81,5 +81,5 @@ def aligned_correction(
     Clipped to the bound (a larger offset is closed by the sliding mode law).
     """
     bound = settings.max_correction_rad
-    result: FloatArray = np.clip(motor_angle_rad - target_rad, -bound, bound)
+    result: FloatArray = clip(motor_angle_rad - target_rad, -bound, bound)
     return result

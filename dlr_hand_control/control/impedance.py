@@ -28,7 +28,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from dlr_hand_control.control.arrays import FloatArray
+from dlr_hand_control.control.arrays import FloatArray, clip
 
 
 @dataclass(frozen=True)
@@ -118,5 +118,5 @@ def update_integrator(
     rate = (gains.ki_a_per_nm_s * torque_error_nm
             + gains.antiwindup_gain_per_s * (saturated_a - unsaturated_a))
     limit = gains.integrator_limit_a
-    result: FloatArray = np.clip(integrator_a + dt_s * rate, -limit, limit)
+    result: FloatArray = clip(integrator_a + dt_s * rate, -limit, limit)
     return result

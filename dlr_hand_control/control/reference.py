@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike
 
-from dlr_hand_control.control.arrays import BoolArray, FloatArray
+from dlr_hand_control.control.arrays import BoolArray, FloatArray, clip
 
 #: Shortest segment accepted [s]; shorter durations are stretched to it (no division by ~0).
 MIN_DURATION_S = 1e-3
@@ -102,7 +102,7 @@ def evaluate(trajectory: QuinticTrajectory, now_s: float) -> JointReference:
     """Sample every joint's segment at ``now_s`` (clamped to the segment, holding after it)."""
     c = trajectory.coefficients
     elapsed = now_s - trajectory.start_s
-    tau = np.clip(elapsed, 0.0, trajectory.duration_s)
+    tau = clip(elapsed, 0.0, trajectory.duration_s)
     inside = elapsed < trajectory.duration_s
     position = c[0] + tau * (c[1] + tau * (c[2] + tau * (c[3] + tau * (c[4] + tau * c[5]))))
     velocity = c[1] + tau * (2.0 * c[2] + tau * (3.0 * c[3] + tau * (4.0 * c[4]
