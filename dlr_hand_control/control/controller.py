@@ -193,7 +193,7 @@ def _read_fields(source: object, names: tuple[str, ...], count: int
         every: BoolArray = np.logical_and.reduce([ok for _, ok in pairs])
         return [array for array, _ in pairs], every
     finite = np.isfinite(block)
-    ok = finite.all(axis=0)
+    ok: BoolArray = np.all(finite, axis=0)
     if not ok.all():
         block = np.where(finite, block, 0.0)
     return list(block), ok
