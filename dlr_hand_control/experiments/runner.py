@@ -1,0 +1,174 @@
+"""Closed loop of plant and controller in one process, recorded cycle by cycle.
+
+Each cycle at ``t_k = k·dt``: sample the quintic reference, step the controller with the
+measurement taken at ``t_k``, record, and advance the plant by ``dt`` with that command (zero
+order hold). The controller serves all 12 joints; the joints other than the experiment's hold
+their start angle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from dlr_hand_control.control import (
+    JointReference,
+    ParallelController,
+    QuinticTrajectory,
+    evaluate,
+    load_controller_config,
+    retarget,
+)
+from dlr_hand_control.control.controller import ControllerStatus
+from dlr_hand_control.experiments.scenarios import (
+    JOINT,
+    OBSTACLE_DAMPING_NM_S_PER_RAD,
+    OBSTACLE_STIFFNESS_NM_PER_RAD,
+)
+from dlr_hand_sim.plant import HandPlant, default_plant_params
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    from dlr_hand_control.control import ControllerConfig
+    from dlr_hand_control.experiments.scenarios import Scenario
+    from dlr_hand_sim.plant import PlantParams
+
+FloatArray = np.ndarray[Any, np.dtype[np.float64]]
+
+#: Per-cycle signals recorded for every joint, (steps, joints) each.
+MEASURED = ('joint_angle_rad', 'joint_velocity_rad_s', 'joint_torque_nm', 'motor_angle_rad',
+            'motor_velocity_rad_s', 'motor_current_a', 'environment_torque_nm')
+REFERENCE = ('position_rad', 'velocity_rad_s', 'acceleration_rad_s2', 'effort_nm')
+STATUS = ('mode', 'target_rad', 'target_velocity_rad_s', 'desired_torque_nm', 'surface',
+          'current_command_a', 'law_current_a', 'correction_rad', 'contact_torque_nm',
+          'saturated', 'switched', 'fault')
+
+
+@dataclass(frozen=True)
+class Recording:
+    """Everything one offline run produced.
+
+    Attributes:
+        scenario: The experiment that ran.
+        joint_names: Joints in array order.
+        joint_index: Index of the experiment's joint.
+        dt_s: Control period [s].
+        time_s: (steps,) time of each cycle [s].
+        stamp_ns: (steps,) simulation stamp of each cycle's measurement [ns].
+        signals: ``measured.<name>``, ``reference.<name>``, ``status.<name>`` → (steps, n).
+        backlash_rad: The plant's backlash at the experiment's joint [rad].
+        current_limit_a: The controller's current limit at the experiment's joint [A].
+        config: The controller configuration used.
+    """
+
+    scenario: Scenario
+    joint_names: tuple[str, ...]
+    joint_index: int
+    dt_s: float
+    time_s: FloatArray
+    stamp_ns: np.ndarray[Any, np.dtype[np.int64]]
+    signals: dict[str, np.ndarray[Any, Any]]
+    backlash_rad: float
+    current_limit_a: float
+    config: ControllerConfig
+
+    def joint(self, key: str) -> np.ndarray[Any, Any]:
+        """The (steps,) series of ``key`` for the experiment's joint."""
+        return self.signals[key][:, self.joint_index]
+
+    def index_at(self, time_s: float) -> int:
+        """Index of the first cycle at or after ``time_s``."""
+        return int(np.searchsorted(self.time_s, time_s - 0.5 * self.dt_s))
+
+
+def build_plant(scenario: Scenario, params: PlantParams | None = None) -> HandPlant:
+    """The default hand with the scenario's obstacles at the experiment's joint."""
+    plant = HandPlant(params if params is not None else default_plant_params())
+    index = plant.joint_names.index(JOINT)
+    count = len(plant.joint_names)
+    lower = np.full(count, -np.inf)
+    upper = np.full(count, np.inf)
+    lower[index] = scenario.lower_obstacle_rad
+    upper[index] = scenario.upper_obstacle_rad
+    return plant.with_environment(
+        lower_obstacle_rad=lower, upper_obstacle_rad=upper,
+        stiffness_nm_per_rad=OBSTACLE_STIFFNESS_NM_PER_RAD,
+        damping_nm_s_per_rad=OBSTACLE_DAMPING_NM_S_PER_RAD)
+
+
+def run_scenario(
+    scenario: Scenario,
+    *,
+    config_path: str | Path | None = None,
+    plant_params: PlantParams | None = None,
+    dt_s: float = 1e-3,
+) -> Recording:
+    """Run ``scenario`` offline and record every cycle.
+
+    Args:
+        scenario: The experiment.
+        config_path: Controller params file (default config/joint_controller.yaml); the
+            scenario's overrides apply on top.
+        plant_params: Plant parameters (default: the hand_sim defaults).
+        dt_s: Control period [s] (1 kHz by default).
+    """
+    plant = build_plant(scenario, plant_params)
+    names = plant.joint_names
+    index = names.index(JOINT)
+    config = load_controller_config(config_path, names, overrides=scenario.controller_overrides)
+    controller = ParallelController(config)
+    start = np.zeros(len(names))
+    start[index] = scenario.start_angle_rad
+    state = plant.initial_state(start)
+    measurement = plant.measure(state)
+    memory = controller.initial_state(measurement)
+    trajectory = QuinticTrajectory.hold(start)
+    steps = round(scenario.duration_s / dt_s)
+    signals = _allocate(steps, len(names))
+    stamps = np.zeros(steps, dtype=np.int64)
+    mask = np.arange(len(names)) == index
+    pending = list(scenario.segments)
+    for k in range(steps):
+        now = k * dt_s
+        while pending and pending[0].time_s <= now + 0.5 * dt_s:
+            segment = pending.pop(0)
+            target = JointReference(np.where(mask, segment.position_rad, start),
+                                    np.where(mask, segment.velocity_rad_s, 0.0),
+                                    np.zeros(len(names)), np.zeros(len(names)),
+                                    np.zeros(len(names)))
+            trajectory = retarget(trajectory, now, target, segment.duration_s, mask=mask)
+        reference = evaluate(trajectory, now)
+        command, memory, status = controller.step(memory, measurement, reference, dt_s)
+        _record(signals, k, measurement, reference, status)
+        stamps[k] = measurement.stamp_ns
+        state, measurement = plant.step(state, command, dt_s)
+    return Recording(
+        scenario=scenario, joint_names=names, joint_index=index, dt_s=dt_s,
+        time_s=np.arange(steps, dtype=np.float64) * dt_s, stamp_ns=stamps, signals=signals,
+        backlash_rad=float(plant.params.transmission.backlash_rad[index]),
+        current_limit_a=float(config.arrays.current_limit_a[index]), config=config)
+
+
+def _allocate(steps: int, count: int) -> dict[str, np.ndarray[Any, Any]]:
+    signals: dict[str, np.ndarray[Any, Any]] = {}
+    for name in MEASURED:
+        signals[f'measured.{name}'] = np.zeros((steps, count))
+    for name in REFERENCE:
+        signals[f'reference.{name}'] = np.zeros((steps, count))
+    dtypes = {'mode': np.int8, 'saturated': bool, 'switched': bool, 'fault': np.int8}
+    for name in STATUS:
+        signals[f'status.{name}'] = np.zeros((steps, count), dtype=dtypes.get(name, np.float64))
+    return signals
+
+
+def _record(signals: dict[str, np.ndarray[Any, Any]], k: int, measurement: Any,
+            reference: JointReference, status: ControllerStatus) -> None:
+    for name in MEASURED:
+        signals[f'measured.{name}'][k] = getattr(measurement, name)
+    for name in REFERENCE:
+        signals[f'reference.{name}'][k] = getattr(reference, name)
+    for name in STATUS:
+        signals[f'status.{name}'][k] = getattr(status, name)
