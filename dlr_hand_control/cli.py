@@ -20,6 +20,7 @@ if TYPE_CHECKING:
 SUBCOMMAND_MODULES: tuple[str, ...] = (
     'dlr_hand_sim.cli_plant',
     'dlr_hand_control.cli_design',
+    'dlr_hand_control.cli_experiment',
     'dlr_hand_control.cli_glove',
 )
 

@@ -37,13 +37,14 @@ class Target:
     @property
     def passed(self) -> bool:
         """Whether the value meets the limit (NaN never does)."""
-        if math.isnan(self.value):
+        value = float(self.value)
+        if math.isnan(value):
             return False
         if self.op == '<=':
-            return self.value <= self.limit
+            return value <= self.limit
         if self.op == '>=':
-            return self.value >= self.limit
-        return self.value == self.limit
+            return value >= self.limit
+        return value == self.limit
 
     def describe(self) -> str:
         """``metric = value (op limit) ok|FAILED``."""
@@ -70,7 +71,7 @@ class ExperimentResult:
         return {
             'experiment': self.name,
             'description': self.description,
-            'passed': self.passed,
+            'passed': bool(self.passed),
             'metrics': {key: _plain(value) for key, value in self.metrics.items()},
             'targets': [{'metric': t.metric, 'op': t.op, 'limit': t.limit,
                          'value': _plain(t.value), 'passed': t.passed} for t in self.targets],
@@ -78,8 +79,8 @@ class ExperimentResult:
 
 
 def _plain(value: Any) -> Any:
-    if isinstance(value, np.generic):
-        value = value.item()
+    if isinstance(value, np.generic | np.ndarray):
+        value = value.tolist()
     if isinstance(value, float) and not math.isfinite(value):
         return None
     if isinstance(value, list | tuple):

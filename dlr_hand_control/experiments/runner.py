@@ -58,7 +58,8 @@ class Recording:
         dt_s: Control period [s].
         time_s: (steps,) time of each cycle [s].
         stamp_ns: (steps,) simulation stamp of each cycle's measurement [ns].
-        signals: ``measured.<name>``, ``reference.<name>``, ``status.<name>`` → (steps, n).
+        signals: ``measured.<name>``, ``reference.<name>``, ``status.<name>`` → (steps, n);
+            ``measured.dip_angle_rad`` → (steps, fingers).
         backlash_rad: The plant's backlash at the experiment's joint [rad].
         current_limit_a: The controller's current limit at the experiment's joint [A].
         config: The controller configuration used.
@@ -128,6 +129,7 @@ def run_scenario(
     trajectory = QuinticTrajectory.hold(start)
     steps = round(scenario.duration_s / dt_s)
     signals = _allocate(steps, len(names))
+    signals['measured.dip_angle_rad'] = np.zeros((steps, len(measurement.dip_angle_rad)))
     stamps = np.zeros(steps, dtype=np.int64)
     mask = np.arange(len(names)) == index
     pending = list(scenario.segments)
@@ -168,6 +170,7 @@ def _record(signals: dict[str, np.ndarray[Any, Any]], k: int, measurement: Any,
             reference: JointReference, status: ControllerStatus) -> None:
     for name in MEASURED:
         signals[f'measured.{name}'][k] = getattr(measurement, name)
+    signals['measured.dip_angle_rad'][k] = measurement.dip_angle_rad
     for name in REFERENCE:
         signals[f'reference.{name}'][k] = getattr(reference, name)
     for name in STATUS:
