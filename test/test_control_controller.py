@@ -9,6 +9,9 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from dlr_hand_control.control import (
     ControllerConfig,
@@ -115,6 +118,30 @@ def test_misshapen_measurement_faults_every_joint_without_raising():
     wrong = _input()._replace(joint_angle_rad=np.zeros(N - 1))
     command, _, status = controller.step(memory, wrong, JointReference.hold(np.zeros(N)), DT)
     assert np.all(command == 0.0) and np.all(status.fault == FaultFlag.MEASUREMENT)
+
+
+_ANY_FLOAT = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
+                      st.floats(-1.0, 1.0), st.sampled_from([0.0, 1e300, -1e300, 5e-324]))
+
+
+@settings(max_examples=60, deadline=None)
+@given(values=arrays(np.float64, (10, 3), elements=_ANY_FLOAT),
+       dt_s=st.one_of(st.just(1e-3), st.floats(allow_nan=True, allow_infinity=True)))
+def test_hostile_inputs_never_raise_and_never_command_beyond_the_limit(values, dt_s):
+    controller = _controller(names=('index_mcp', 'index_pip', 'ring_abd'))
+    memory = controller.initial_state(_input(3))
+    for _ in range(3):
+        measurement = ControllerInput(*values[:5])
+        reference = JointReference(*values[5:])
+        command, memory, status = controller.step(memory, measurement, reference, dt_s)
+        assert command.shape == (3,) and np.all(np.isfinite(command))
+        assert np.all(np.abs(command) <= 5.0)
+        for field in memory[1:]:
+            assert np.all(np.isfinite(field))
+        bad = ~np.all(np.isfinite(values), axis=0)
+        # Every non-finite input is flagged (and its joint gets 0 A).
+        assert np.all(status.fault[bad] != 0) and np.all(command[status.fault != 0] == 0.0)
+        values = np.roll(values, 1, axis=1)
 
 
 def test_command_is_saturated_at_the_current_limit_and_flagged():

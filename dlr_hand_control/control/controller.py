@@ -62,6 +62,7 @@ class FaultFlag(IntFlag):
     MEASUREMENT = 1   #: a measurement of the joint was not finite (or the array misshapen)
     REFERENCE = 2     #: the joint's reference was not finite (or the array misshapen)
     PERIOD = 4        #: dt_s was not a positive finite number (all joints)
+    NUMERIC = 8       #: the laws overflowed (finite but absurd inputs, e.g. 1e300 rad)
 
 
 class MeasurementLike(Protocol):
@@ -354,10 +355,18 @@ class ParallelController:
         restart = state.needs_init & ok
         if restart.any():
             state = self._reinitialise(state, restart, meas, ref)
-        command, new_state, status = self._cycle(state, meas, ref, float(dt_s))
-        if ok.all():
+        # Absurd finite inputs may overflow; that is caught below, not warned about each cycle.
+        with np.errstate(over='ignore', invalid='ignore'):
+            command, new_state, status = self._cycle(state, meas, ref, float(dt_s))
+        # One sum tells whether any law output or memory overflowed to inf/NaN.
+        numeric_ok = np.isfinite(
+            status.law_current_a + status.surface + status.desired_torque_nm
+            + new_state.integrator_a + new_state.correction_rad
+            + new_state.motor_acceleration_rad_s2 + new_state.joint_acceleration_rad_s2
+            + new_state.observer_acceleration_rad_s2 + new_state.filtered_joint_velocity_rad_s)
+        if ok.all() and numeric_ok.all():
             return command, new_state, status
-        return self._mask_faults(state, new_state, status, meas_ok, ref_ok)
+        return self._mask_faults(state, new_state, status, meas_ok, ref_ok, numeric_ok)
 
     def _cycle(self, state: ControllerState, meas: ControllerInput, ref: JointReference,
                dt_s: float) -> tuple[FloatArray, ControllerState, ControllerStatus]:
@@ -449,11 +458,14 @@ class ParallelController:
         status: ControllerStatus,
         meas_ok: BoolArray,
         ref_ok: BoolArray,
+        numeric_ok: BoolArray,
     ) -> tuple[FloatArray, ControllerState, ControllerStatus]:
         """Zero the command of faulted joints, keep their old state, mark them for restart."""
-        bad = ~(meas_ok & ref_ok)
+        bad = ~(meas_ok & ref_ok & numeric_ok)
         fault = (np.where(meas_ok, 0, int(FaultFlag.MEASUREMENT))
-                 | np.where(ref_ok, 0, int(FaultFlag.REFERENCE))).astype(np.int8)
+                 | np.where(ref_ok, 0, int(FaultFlag.REFERENCE))
+                 | np.where(numeric_ok | ~(meas_ok & ref_ok), 0, int(FaultFlag.NUMERIC))
+                 ).astype(np.int8)
         command = np.where(bad, 0.0, status.current_command_a)
 
         state = _select(bad, old, new)._replace(command_a=command,
@@ -464,6 +476,8 @@ class ParallelController:
             law_current_a=np.where(bad, 0.0, status.law_current_a),
             desired_torque_nm=np.where(bad, 0.0, status.desired_torque_nm),
             surface=np.where(bad, 0.0, status.surface),
+            motor_reference_rad=np.where(bad, 0.0, status.motor_reference_rad),
+            correction_rad=np.where(bad, 0.0, status.correction_rad),
             contact_torque_nm=np.where(bad, zero, status.contact_torque_nm),
             saturated=status.saturated & ~bad,
             switched=status.switched & ~bad,
