@@ -26,8 +26,9 @@ glove_publisher:
     # one per sensor (profile order). 1.0 / 0.0 = calibrated.
     distortion_gain: [1.0]
     distortion_offset_rad: [0.0]
-    # Start the motion only once this many subscribers listen on /glove/joint_states
-    # (deterministic starts for tests and recordings); 0 = start at once.
+    # Start the motion only once this many subscribers listen on /glove/joint_states (plus
+    # 0.1 s for their side of the match), so nobody misses the first frame (deterministic
+    # starts for tests and recordings); 0 = start at once.
     wait_for_subscribers: 0
     # Exit (code 0) when a non-looping motion or file has played out.
     exit_when_done: false

@@ -105,10 +105,11 @@ class _GloveListener:
     def __init__(self, name: str, profile: GloveProfile, topic: str, *, prompts: bool = False,
                  phases: bool = False) -> None:
         import rclpy
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
         from sensor_msgs.msg import JointState
         from std_msgs.msg import String
 
-        from dlr_hand_control.ros_common import LATCHED_QOS, STATE_QOS, stamp_to_ns
+        from dlr_hand_control.ros_common import LATCHED_QOS, stamp_to_ns
 
         self._rclpy = rclpy
         self._stamp_to_ns = stamp_to_ns
@@ -119,7 +120,10 @@ class _GloveListener:
         self.source = BufferedSource(profile.sensor_names)
         self.rejected: dict[str, int] = {}
         self.phase = ''
-        self.node.create_subscription(JointState, topic, self._on_glove, STATE_QOS)
+        # RELIABLE like STATE_QOS, but a deep reader history: a recording or a calibration
+        # must keep every frame even when this process is briefly descheduled.
+        deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self.node.create_subscription(JointState, topic, self._on_glove, deep)
         self._prompt_pub = (self.node.create_publisher(String, PROMPT_TOPIC, LATCHED_QOS)
                             if prompts else None)
         if phases:

@@ -250,8 +250,14 @@ def calibration_from_parameters(
 class GloveBridgeNode(Node):
     """The ``glove_bridge`` node (see the module docstring)."""
 
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, **node_options: Any) -> None:
+        """Args:
+            node_options: passed to :class:`rclpy.node.Node` (e.g. ``context``, ``cli_args``).
+
+        Raises:
+            GloveError: a parameter or file is invalid (the message names it).
+        """
+        super().__init__(NODE_NAME, **node_options)
         runtime = declare_parameters(self, RUNTIME_DEFAULTS, read_only=False)
         static = declare_parameters(self, STATIC_DEFAULTS, read_only=True)
         overrides = parameter_overrides(self)

@@ -52,6 +52,9 @@ NODE_NAME = 'glove_publisher'
 GLOVE_TOPIC = '/glove/joint_states'
 PHASE_TOPIC = '/glove/phase'
 PROMPT_TOPIC = '/glove/calibration_pose'
+#: After wait_for_subscribers is reached on this side, give the subscribers' side of the DDS
+#: match this long to complete, so that nobody misses the first frame [ns].
+MATCH_GRACE_NS = 100_000_000
 
 DEFAULTS: dict[str, Any] = {
     'profile_file': DEFAULT_PROFILE,
@@ -84,8 +87,14 @@ def _require(name: str, value: Any, kind: type | tuple[type, ...], rule: str) ->
 class GlovePublisherNode(Node):
     """The ``glove_publisher`` node (see the module docstring)."""
 
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
+    def __init__(self, **node_options: Any) -> None:
+        """Args:
+            node_options: passed to :class:`rclpy.node.Node` (e.g. ``context``, ``cli_args``).
+
+        Raises:
+            GloveError: a parameter or file is invalid (the message names it).
+        """
+        super().__init__(NODE_NAME, **node_options)
         values = declare_parameters(self, DEFAULTS, read_only=True)
         reject_unknown_parameters(self, lambda name: name in DEFAULTS)
         rate_hz = float(_require('rate_hz', values['rate_hz'], (int, float),
@@ -134,6 +143,7 @@ class GlovePublisherNode(Node):
                     f'{", looped" if loop else ""})')
         self._names = list(self.profile.sensor_names)
         self._start_ns: int | None = None
+        self._matched_ns: int | None = None
         self._phase = ''
         self._frames = RateCounter()
         self._publisher = self.create_publisher(JointState, GLOVE_TOPIC, STATE_QOS)
@@ -153,6 +163,11 @@ class GlovePublisherNode(Node):
         now_ns = self.get_clock().now().nanoseconds
         if self._start_ns is None:
             if self._publisher.get_subscription_count() < self._wait_for:
+                self._matched_ns = None
+                return
+            if self._wait_for and self._matched_ns is None:
+                self._matched_ns = now_ns
+            if self._wait_for and now_ns - self._matched_ns < MATCH_GRACE_NS:
                 return
             self._start_ns = now_ns
             self.get_logger().info('publishing')
