@@ -67,7 +67,7 @@ joint_controller:
       torque_threshold_nm: 0.0025  # [N·m] paper Fig. 7(d): τ_th = 2.5 N·mm
       release_hysteresis_nm: 0.0005  # [N·m] chosen: leave contact only below τ_th - 0.5 N·mm
       min_dwell_s: 0.05  # [s] chosen: minimum time in a mode before the next switch (no chattering)
-      blend_time_constant_s: 0.02  # [s] chosen: first-order low pass on the command after a switch; 3.6 A jump → 0.18 A/ms
+      blend_time_constant_s: 0.03  # [s] chosen: first-order low pass on the command after a switch; any jump within the ±5 A limit moves at most 0.33 A per 1 ms cycle
       blend_duration_time_constants: 5.0  # [1] chosen: the low pass is active for this many time constants after a switch
       release_margin_rad: 0.0  # [rad] chosen: how far θ_d must be on the free side of the contact angle to release
       lost_contact_margin_rad: 0.03490658503988659  # [rad] chosen: release also when the joint moved this far into the obstacle without torque

@@ -83,7 +83,7 @@ def test_nan_measurement_gives_zero_current_and_a_flag_for_that_joint_only():
     # Recovery: valid data again → re-initialised, ramping in from 0 A through the low pass.
     command, state, status = controller.step(state, good, reference, DT)
     assert status.fault[3] == 0 and not state.needs_init[3]
-    weight = 1.0 - math.exp(-DT / 0.02)
+    weight = 1.0 - math.exp(-DT / JointSettings().observer.blend_time_constant_s)
     assert abs(command[3]) <= weight * 5.0 + 1e-12
 
 
@@ -169,8 +169,8 @@ def test_switch_to_contact_blends_the_command_through_the_low_pass():
     contact = free._replace(joint_torque_nm=np.array([0.004]), joint_velocity_rad_s=np.zeros(1))
     after, memory, status = controller.step(memory, contact, reference, DT)
     assert status.switched[0] and status.mode[0] == ControlMode.CONTACT
-    # One cycle of the 20 ms low pass moves at most 1 - e^(-1/20) of the way (≤ 0.49 A).
-    weight = 1.0 - math.exp(-DT / 0.02)
+    # One cycle of the 30 ms low pass moves at most 1 - e^(-1/30) of the way (≤ 0.33 A).
+    weight = 1.0 - math.exp(-DT / JointSettings().observer.blend_time_constant_s)
     assert abs(after[0] - before[0]) <= weight * abs(status.law_current_a[0] - before[0]) + 1e-9
     assert abs(after[0] - before[0]) < 0.5
 
@@ -189,7 +189,8 @@ def test_new_gains_apply_bumplessly():
     new_command, _, status2 = controller2.step(memory2, contact, reference, DT)
     jump = abs(status2.law_current_a[0] - command[0])
     assert jump > 1.0          # the new law alone would jump the current ...
-    assert abs(new_command[0] - command[0]) <= (1 - math.exp(-DT / 0.02)) * jump + 1e-9
+    weight = 1.0 - math.exp(-DT / JointSettings().observer.blend_time_constant_s)
+    assert abs(new_command[0] - command[0]) <= weight * jump + 1e-9
     with pytest.raises(ValueError, match='new config is for joints'):
         controller.with_config(ControllerConfig.uniform(('index_mcp',)), memory)
 

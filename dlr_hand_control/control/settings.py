@@ -120,7 +120,7 @@ class ObserverSettings:
     torque_threshold_nm: float = 0.0025
     release_hysteresis_nm: float = 0.0005
     min_dwell_s: float = 0.05
-    blend_time_constant_s: float = 0.02
+    blend_time_constant_s: float = 0.03
     blend_duration_time_constants: float = 5.0
     release_margin_rad: float = 0.0
     lost_contact_margin_rad: float = math.radians(2.0)

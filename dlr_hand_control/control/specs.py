@@ -158,8 +158,9 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
        'chosen: leave contact only below τ_th - 0.5 N·mm'),
     _f('observer.min_dwell_s', 0.05, 's', 0.0, 10.0,
        'chosen: minimum time in a mode before the next switch (no chattering)'),
-    _f('observer.blend_time_constant_s', 0.02, 's', 0.0, 10.0,
-       'chosen: first-order low pass on the command after a switch; 3.6 A jump → 0.18 A/ms'),
+    _f('observer.blend_time_constant_s', 0.03, 's', 0.0, 10.0,
+       'chosen: first-order low pass on the command after a switch; any jump within the '
+       '±5 A limit moves at most 0.33 A per 1 ms cycle'),
     _f('observer.blend_duration_time_constants', 5.0, '1', 0.0, 100.0,
        'chosen: the low pass is active for this many time constants after a switch'),
     _f('observer.release_margin_rad', 0.0, 'rad', 0.0, 1.0,
