@@ -358,12 +358,13 @@ class ParallelController:
         # Absurd finite inputs may overflow; that is caught below, not warned about each cycle.
         with np.errstate(over='ignore', invalid='ignore'):
             command, new_state, status = self._cycle(state, meas, ref, float(dt_s))
-        # One sum tells whether any law output or memory overflowed to inf/NaN.
-        numeric_ok = np.isfinite(
-            status.law_current_a + status.surface + status.desired_torque_nm
-            + new_state.integrator_a + new_state.correction_rad
-            + new_state.motor_acceleration_rad_s2 + new_state.joint_acceleration_rad_s2
-            + new_state.observer_acceleration_rad_s2 + new_state.filtered_joint_velocity_rad_s)
+            # One sum tells whether any law output or memory overflowed to inf/NaN.
+            numeric_ok = np.isfinite(
+                status.law_current_a + status.surface + status.desired_torque_nm
+                + new_state.integrator_a + new_state.correction_rad
+                + new_state.motor_acceleration_rad_s2 + new_state.joint_acceleration_rad_s2
+                + new_state.observer_acceleration_rad_s2
+                + new_state.filtered_joint_velocity_rad_s)
         if ok.all() and numeric_ok.all():
             return command, new_state, status
         return self._mask_faults(state, new_state, status, meas_ok, ref_ok, numeric_ok)

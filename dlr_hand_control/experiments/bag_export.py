@@ -57,18 +57,18 @@ def _header(stamp_ns: int) -> Any:
 
 
 def _joint_state(stamp_ns: int, names: list[str], position: Any, velocity: Any,
-                 effort: Any) -> bytes:
+                 effort: Any) -> memoryview:
     message = _STORE.types[_JOINT_STATE](
         header=_header(stamp_ns), name=names,
         position=np.asarray(position, dtype=np.float64),
         velocity=np.asarray(velocity, dtype=np.float64),
         effort=np.asarray(effort, dtype=np.float64))
-    data: bytes = _STORE.serialize_cdr(message, _JOINT_STATE)
+    data: memoryview = _STORE.serialize_cdr(message, _JOINT_STATE)
     return data
 
 
 def _trajectory(stamp_ns: int, names: list[str], position: Any, velocity: Any,
-                duration_s: float) -> bytes:
+                duration_s: float) -> memoryview:
     types = _STORE.types
     sec, nanosec = divmod(round(duration_s * 1e9), 1_000_000_000)
     point = types['trajectory_msgs/msg/JointTrajectoryPoint'](
@@ -77,7 +77,7 @@ def _trajectory(stamp_ns: int, names: list[str], position: Any, velocity: Any,
         accelerations=np.zeros(len(names)), effort=np.zeros(0),
         time_from_start=types['builtin_interfaces/msg/Duration'](sec=sec, nanosec=nanosec))
     message = types[_TRAJECTORY](header=_header(stamp_ns), joint_names=names, points=[point])
-    data: bytes = _STORE.serialize_cdr(message, _TRAJECTORY)
+    data: memoryview = _STORE.serialize_cdr(message, _TRAJECTORY)
     return data
 
 
@@ -130,7 +130,7 @@ def write_bag(recording: Recording, path: str | Path) -> dict[str, int]:
     return counts
 
 
-def _reference_messages(recording: Recording) -> list[tuple[int, bytes]]:
+def _reference_messages(recording: Recording) -> list[tuple[int, memoryview]]:
     """(stamp, message) of the start hold and every segment of the scenario's joint."""
     names = list(recording.joint_names)
     start = recording.signals['reference.position_rad'][0]
