@@ -124,7 +124,7 @@ _ANY_FLOAT = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
                       st.floats(-1.0, 1.0), st.sampled_from([0.0, 1e300, -1e300, 5e-324]))
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True)
 @given(values=arrays(np.float64, (10, 3), elements=_ANY_FLOAT),
        dt_s=st.one_of(st.just(1e-3), st.floats(allow_nan=True, allow_infinity=True)))
 def test_hostile_inputs_never_raise_and_never_command_beyond_the_limit(values, dt_s):
