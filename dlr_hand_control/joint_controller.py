@@ -71,7 +71,9 @@ if TYPE_CHECKING:
 
     from dlr_hand_control.control.controller import ControllerState, ControllerStatus
 
-NODE_KEYS = ('joints', 'state_timeout', 'stop_ramp_time', 'nominal_period', 'use_sim_time')
+NODE_KEYS = ('joints', 'state_timeout', 'stop_ramp_time', 'nominal_period')
+#: Parameters every rclpy node has; they are not controller settings.
+ROS_BUILTIN_KEYS = ('use_sim_time', 'start_type_description_service')
 
 
 class Activity(IntEnum):
@@ -141,7 +143,7 @@ class JointControllerNode(Node):
         self.get_logger().info(
             f'controlling {len(self._joints)} joints ({", ".join(self._joints)}); '
             f'K_d={controller_config.joints[0].impedance.k_d_nm_per_rad:g} N·m/rad, '
-            f'tau_th={controller_config.joints[0].observer.threshold_nm * 1e3:g} N·mm, '
+            f'tau_th={controller_config.joints[0].observer.torque_threshold_nm * 1e3:g} N·mm, '
             f'current limit {controller_config.joints[0].current_limit_a:g} A')
 
     # --- parameters -----------------------------------------------------------------------
@@ -177,7 +179,7 @@ class JointControllerNode(Node):
     def _controller_parameters(self, changes: Sequence[Parameter] = ()) -> dict[str, object]:
         flat: dict[str, object] = {}
         for name, parameter in self._parameters.items():
-            if name in NODE_KEYS or name.startswith('qos_overrides'):
+            if name in NODE_KEYS or name in ROS_BUILTIN_KEYS or name.startswith('qos_overrides'):
                 continue
             flat[name] = _plain(parameter.value)
         for parameter in changes:
@@ -189,7 +191,8 @@ class JointControllerNode(Node):
         if any(p.name in ('joints', 'nominal_period') for p in parameters):
             return SetParametersResult(successful=False,
                                        reason='joints and nominal_period are fixed at start')
-        controller_changes = [p for p in parameters if p.name not in NODE_KEYS]
+        controller_changes = [p for p in parameters
+                              if p.name not in NODE_KEYS and p.name not in ROS_BUILTIN_KEYS]
         if not controller_changes:
             return SetParametersResult(successful=True)
         try:
