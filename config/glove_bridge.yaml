@@ -35,6 +35,10 @@ glove_bridge:
     # Backlash deadband half-width on the mapped targets [rad]: the target moves only when the
     # glove leaves this band, so sensor noise at rest does not reach the motors. (runtime)
     deadband_rad: 0.002
+    # A frame stamped more than this ahead of the bridge's clock is rejected (future_stamp):
+    # it would make every later frame look stale. Needs synchronised clocks across hosts. [s]
+    # (runtime)
+    max_stamp_ahead_s: 0.5
     # Desired grasp torque, passed as JointTrajectory effort [N·m]: none, parameter
     # (grasp_torque_nm) or sensor (the profile's 'grasp_torque' sensor). (runtime)
     effort_source: none

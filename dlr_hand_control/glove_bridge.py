@@ -96,6 +96,7 @@ RUNTIME_DEFAULTS: dict[str, Any] = {
     'max_joint_speed_rad_s': _DEFAULT_CONFIG.max_joint_speed_rad_s,
     'max_joint_accel_rad_s2': _DEFAULT_CONFIG.max_joint_accel_rad_s2,
     'deadband_rad': _DEFAULT_CONFIG.deadband_rad,
+    'max_stamp_ahead_s': _DEFAULT_CONFIG.max_stamp_ahead_s,
     'effort_source': _DEFAULT_CONFIG.effort_source.name.lower(),
     'grasp_torque_nm': _DEFAULT_CONFIG.grasp_torque_nm,
     'grasp_torque_joints': list(GRASP_JOINTS),
@@ -337,12 +338,11 @@ class GloveBridgeNode(Node):
 
     def _on_glove(self, msg: JointState, info: dict[str, Any]) -> None:
         entry_ns = time.monotonic_ns()
-        stamp_ns = stamp_to_ns(msg.header.stamp)
-        if stamp_ns == 0:
-            stamp_ns = self.get_clock().now().nanoseconds
+        clock_ns = self.get_clock().now().nanoseconds
+        stamp_ns = stamp_to_ns(msg.header.stamp) or clock_ns
         result = self.core.process(
             msg.name, np.asarray(msg.position, dtype=float), stamp_ns=stamp_ns, now_ns=entry_ns,
-            velocity_len=len(msg.velocity), effort_len=len(msg.effort))
+            clock_ns=clock_ns, velocity_len=len(msg.velocity), effort_len=len(msg.effort))
         if isinstance(result, Rejection):
             self.get_logger().warning(
                 f'rejected glove frame ({result.reason.name.lower()}): {result.detail} '

@@ -112,6 +112,11 @@ def test_bad_frames_are_rejected_by_reason_and_change_nothing():
         stale = _feed(dirty, profile.pose('fist'), k, stamp_ns=(k - 1) * PERIOD_NS)
         assert isinstance(stale, Rejection) and stale.reason == RejectReason.STALE_STAMP
         expected[RejectReason.STALE_STAMP] += 1
+        ahead = dirty.process(list(profile.sensor_names), profile.pose('fist'),
+                              stamp_ns=k * PERIOD_NS + 600_000_000, now_ns=k * PERIOD_NS,
+                              clock_ns=k * PERIOD_NS)
+        assert isinstance(ahead, Rejection) and ahead.reason == RejectReason.FUTURE_STAMP
+        expected[RejectReason.FUTURE_STAMP] += 1
     assert dirty.counters.rejected == expected
     assert dirty.counters.frames_accepted == clean.counters.frames_accepted == 39
     # permuted names are fine (reordered by name)
@@ -211,6 +216,7 @@ def test_effort_from_parameter_and_from_a_torque_sensor(tmp_path):
     ({'max_joint_speed_rad_s': 0.0}, 'max_joint_speed_rad_s'),
     ({'max_joint_accel_rad_s2': math.inf}, 'max_joint_accel_rad_s2'),
     ({'deadband_rad': 0.5}, 'deadband_rad'),
+    ({'max_stamp_ahead_s': 0.0}, 'max_stamp_ahead_s'),
     ({'effort_source': 'glove'}, 'effort_source'),
     ({'grasp_torque_nm': 5.0}, 'grasp_torque_nm'),
     ({'grasp_torque_joints': ['index_toe']}, 'grasp_torque_joints'),

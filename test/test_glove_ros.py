@@ -314,6 +314,7 @@ def test_bad_frames_are_never_forwarded_and_are_counted(ros):
         'non_finite': lambda s: send(names, with_value(5, math.nan), s),
         'out_of_range': lambda s: send(names, with_value(5, 3.0), s),
         'stale_stamp': lambda s: send(names, fist, s - 50_000_000),
+        'future_stamp': lambda s: send(names, fist, s + 5_000_000_000),
     }
     repeats = 4
     start_ns = time.time_ns()

@@ -76,6 +76,7 @@ class RejectReason(IntEnum):
     NON_FINITE = 4  #: NaN or Inf
     OUT_OF_RANGE = 5  #: a value outside the profile's range for that sensor
     STALE_STAMP = 6  #: stamp not after the previous accepted frame's
+    FUTURE_STAMP = 7  #: stamp further ahead of the bridge's clock than ``max_stamp_ahead_s``
 
 
 def _number(name: str, value: Any) -> float:
@@ -112,6 +113,7 @@ class BridgeConfig:
     max_joint_speed_rad_s: float = 3.0  #: speed bound of every reference [rad/s]
     max_joint_accel_rad_s2: float = 40.0  #: acceleration bound of every reference [rad/s^2]
     deadband_rad: float = 0.002  #: backlash deadband half-width on the mapped target [rad]
+    max_stamp_ahead_s: float = 0.5  #: a frame stamped further in the future is rejected [s]
     effort_source: EffortSource = EffortSource.NONE  #: where the grasp torque comes from
     grasp_torque_nm: float = 0.0  #: desired grasp torque for EffortSource.PARAMETER [N·m]
     grasp_torque_joints: tuple[str, ...] = GRASP_JOINTS  #: joints that get the grasp torque
@@ -137,6 +139,7 @@ class BridgeConfig:
         _check_range('max_joint_accel_rad_s2', self.max_joint_accel_rad_s2, 0.0, 5000.0,
                      unit=' rad/s^2')
         _check_range('deadband_rad', self.deadband_rad, 0.0, 0.1, open_low=False, unit=' rad')
+        _check_range('max_stamp_ahead_s', self.max_stamp_ahead_s, 0.0, 3600.0, unit=' s')
         try:
             object.__setattr__(self, 'effort_source', EffortSource(self.effort_source))
         except ValueError:
@@ -393,6 +396,7 @@ class GloveBridgeCore:
         *,
         stamp_ns: int,
         now_ns: int,
+        clock_ns: int | None = None,
         velocity_len: int = 0,
         effort_len: int = 0,
     ) -> Reference | Rejection:
@@ -403,6 +407,8 @@ class GloveBridgeCore:
             positions: JointState positions, same order as ``names``.
             stamp_ns: the frame's sample time [ns] (header stamp).
             now_ns: monotonic receipt time [ns], for the timeout.
+            clock_ns: the bridge's clock at receipt [ns], same clock as the stamps; a stamp
+                more than ``max_stamp_ahead_s`` ahead of it is rejected (None: not checked).
             velocity_len: length of the frame's velocity array (must be 0 or len(names)).
             effort_len: length of the frame's effort array (must be 0 or len(names)).
 
@@ -415,6 +421,14 @@ class GloveBridgeCore:
         if isinstance(checked, Rejection):
             self.counters.rejected[checked.reason] += 1
             return checked
+        if clock_ns is not None and stamp_ns - clock_ns > round(
+                self.config.max_stamp_ahead_s * 1e9):
+            rejection = Rejection(RejectReason.FUTURE_STAMP,
+                                  f'stamp {(stamp_ns - clock_ns) * 1e-9:.3f} s ahead of this '
+                                  "node's clock; are the glove's and this host's clocks "
+                                  'synchronised?')
+            self.counters.rejected[rejection.reason] += 1
+            return rejection
         if (self.state == BridgeState.STREAMING and self._last_stamp_ns is not None
                 and stamp_ns <= self._last_stamp_ns):
             rejection = Rejection(RejectReason.STALE_STAMP,

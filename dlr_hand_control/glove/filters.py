@@ -15,7 +15,8 @@ with numpy; none loops over joints in Python.
 * :class:`RateLimiter` -- makes a reference that a joint can physically follow: per step of
   ``period_s`` the speed is at most ``max_speed`` and changes by at most
   ``max_accel * period_s``; approaching a target it brakes along the discrete braking curve
-  (about ``sqrt(2 a |gap|)``) so it does not overshoot. While both limits are inactive it reproduces its input exactly.
+  (about ``sqrt(2 a |gap|)``) so it does not overshoot. While both limits are inactive it
+  reproduces its input exactly.
 """
 
 from __future__ import annotations
