@@ -28,6 +28,9 @@ from dlr_hand_control.control import (
 )
 from dlr_hand_sim.plant import JOINT_NAMES, HandPlant, default_plant_params
 
+# The loop must not spam warnings either (overflow of absurd inputs is a flagged fault).
+pytestmark = pytest.mark.filterwarnings('error::RuntimeWarning')
+
 N = len(JOINT_NAMES)
 PIP = JOINT_NAMES.index('index_pip')
 DT = 1e-3

@@ -280,7 +280,8 @@ class ParallelController:
         if reference is None:
             reference = JointReference.hold(meas.joint_angle_rad)
         ref, ref_ok = _read_reference(reference, self._n)
-        state = self._fresh_state(meas, ref)
+        with np.errstate(over='ignore', invalid='ignore'):
+            state = self._fresh_state(meas, ref)
         return state._replace(needs_init=~(ok & ref_ok))
 
     def with_config(self, config: ControllerConfig, state: ControllerState
@@ -347,6 +348,17 @@ class ParallelController:
             The current command per joint [A] (saturated, 0 for faulted joints), the new
             state, and the status of this cycle.
         """
+        # Absurd finite inputs may overflow; that is caught and flagged, not warned about.
+        with np.errstate(over='ignore', invalid='ignore'):
+            return self._step(state, measurement, reference, dt_s)
+
+    def _step(
+        self,
+        state: ControllerState,
+        measurement: MeasurementLike,
+        reference: JointReference,
+        dt_s: float,
+    ) -> tuple[FloatArray, ControllerState, ControllerStatus]:
         meas, meas_ok = _read_measurement(measurement, self._n)
         ref, ref_ok = _read_reference(reference, self._n)
         if not (isinstance(dt_s, int | float) and math.isfinite(dt_s) and dt_s > 0.0):
@@ -355,16 +367,13 @@ class ParallelController:
         restart = state.needs_init & ok
         if restart.any():
             state = self._reinitialise(state, restart, meas, ref)
-        # Absurd finite inputs may overflow; that is caught below, not warned about each cycle.
-        with np.errstate(over='ignore', invalid='ignore'):
-            command, new_state, status = self._cycle(state, meas, ref, float(dt_s))
-            # One sum tells whether any law output or memory overflowed to inf/NaN.
-            numeric_ok = np.isfinite(
-                status.law_current_a + status.surface + status.desired_torque_nm
-                + new_state.integrator_a + new_state.correction_rad
-                + new_state.motor_acceleration_rad_s2 + new_state.joint_acceleration_rad_s2
-                + new_state.observer_acceleration_rad_s2
-                + new_state.filtered_joint_velocity_rad_s)
+        command, new_state, status = self._cycle(state, meas, ref, float(dt_s))
+        # One sum tells whether any law output or memory overflowed to inf/NaN.
+        numeric_ok = np.isfinite(
+            status.law_current_a + status.surface + status.desired_torque_nm
+            + new_state.integrator_a + new_state.correction_rad
+            + new_state.motor_acceleration_rad_s2 + new_state.joint_acceleration_rad_s2
+            + new_state.observer_acceleration_rad_s2 + new_state.filtered_joint_velocity_rad_s)
         if ok.all() and numeric_ok.all():
             return command, new_state, status
         return self._mask_faults(state, new_state, status, meas_ok, ref_ok, numeric_ok)
