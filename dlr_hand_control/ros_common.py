@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -63,6 +64,11 @@ DEFAULT_QOS = QoSProfile(depth=10)
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
 ERROR = DiagnosticStatus.ERROR
+
+
+def steady_clock() -> Clock:
+    """A monotonic wall clock for timers that must run whatever the node's time source."""
+    return Clock(clock_type=ClockType.STEADY_TIME)
 
 
 def stamp_to_ns(stamp: Time) -> int:
@@ -107,6 +113,8 @@ class DiagnosticsPublisher:
     """Publishes ``/diagnostics`` at about ``rate_hz`` from a callback returning statuses.
 
     The callback runs in the node's executor, so it may read node state without locks.
+    ``clock`` selects the timer's clock (default: the node's clock); pass :func:`steady_clock`
+    in a node that uses sim time so diagnostics keep coming while simulation time stands still.
     """
 
     def __init__(
@@ -115,11 +123,12 @@ class DiagnosticsPublisher:
         collect: Callable[[], Sequence[DiagnosticStatus]],
         *,
         rate_hz: float = 2.0,
+        clock: Clock | None = None,
     ) -> None:
         self._node = node
         self._collect = collect
         self._publisher = node.create_publisher(DiagnosticArray, '/diagnostics', DEFAULT_QOS)
-        self._timer = node.create_timer(1.0 / rate_hz, self._on_timer)
+        self._timer = node.create_timer(1.0 / rate_hz, self._on_timer, clock=clock)
 
     def _on_timer(self) -> None:
         array = DiagnosticArray()
@@ -178,10 +187,12 @@ def run_node(
             from rclpy.experimental import EventsExecutor
 
             executor = EventsExecutor()
+            executor.add_node(node)
+            _spin_events(executor, node)
         else:
             executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
+            executor.add_node(node)
+            executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ValueError as err:
@@ -198,6 +209,22 @@ def run_node(
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _spin_events(executor: Any, node: Node) -> None:
+    """Spin the EventsExecutor in ``spin_once`` steps until the context shuts down.
+
+    With rclpy 7.1 (Jazzy, PyPI wheels) ``EventsExecutor.spin()`` never returns to the
+    interpreter: it ignores Ctrl-C, SIGTERM and ``rclpy.shutdown()``, and its timers did not
+    fire. ``spin_once`` works; between calls Python runs the signal handlers, so Ctrl-C and
+    SIGTERM end the loop as with the SingleThreadedExecutor. SIGTERM only sets a flag here:
+    an exception raised inside a callback would be logged by the executor as a fatal error.
+    """
+    context = node.context
+    stop: list[int] = []
+    signal.signal(signal.SIGTERM, lambda signum, frame: stop.append(signum))
+    while context.ok() and not stop:
+        executor.spin_once(timeout_sec=0.1)
 
 
 def _raise_keyboard_interrupt(signum: int, frame: object) -> None:
