@@ -7,6 +7,16 @@
 # abd -30..30 deg, mcp -10..90 deg, pip -5..110 deg).
 hand_sim:
   ros__parameters:
+    # The node (docs/interfaces.md, section hand_sim). Read-only at runtime unless marked.
+    joints: [thumb_abd, thumb_mcp, thumb_pip, index_abd, index_mcp, index_pip, middle_abd, middle_mcp, middle_pip, ring_abd, ring_mcp, ring_pip]  # [names] actuated joints, in array order
+    publish_rate: 1000.0  # [Hz] plant step and /hand/*_states rate; one period = 1/publish_rate
+    sim_mode: realtime  # [realtime|lockstep] wall-clock timer, or one period per complete command set with /clock
+    command_timeout: 0.02  # [s] realtime watchdog: 0 A for a joint without a command for this long (runtime)
+    initial_positions: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # [rad] initial state and ~/reset pose, per joint (runtime)
+    lockstep_joints: [thumb_abd, thumb_mcp, thumb_pip, index_abd, index_mcp, index_pip, middle_abd, middle_mcp, middle_pip, ring_abd, ring_mcp, ring_pip]  # [names] lockstep starts when all of these answered the initial state
+    lockstep_timeout: 1.0  # [s wall] lockstep watchdog: a silent joint leaves the command set, 0 A (runtime)
+    lockstep_republish_period: 0.5  # [s wall] lockstep: re-publish the latest state when no step happened for this long
+    diagnostics_rate: 2.0  # [Hz] /diagnostics (wall time)
     plant:
       substeps: 2  # [1] chosen: 0.5 ms substeps at 1 kHz, see docs/model.md
       motor:
