@@ -165,10 +165,11 @@ class GlovePublisherNode(Node):
             if self._publisher.get_subscription_count() < self._wait_for:
                 self._matched_ns = None
                 return
-            if self._wait_for and self._matched_ns is None:
-                self._matched_ns = now_ns
-            if self._wait_for and now_ns - self._matched_ns < MATCH_GRACE_NS:
-                return
+            if self._wait_for:
+                if self._matched_ns is None:
+                    self._matched_ns = now_ns
+                if now_ns - self._matched_ns < MATCH_GRACE_NS:
+                    return
             self._start_ns = now_ns
             self.get_logger().info('publishing')
         t_ns = now_ns - self._start_ns
