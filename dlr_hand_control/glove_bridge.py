@@ -141,7 +141,11 @@ def declare_parameters(
 
 
 def parameter_overrides(node: Node) -> dict[str, Any]:
-    """Every parameter given to this node at start (params files and ``-p``), by name."""
+    """Every parameter given to this node at start (params files and ``-p``), by name.
+
+    rclpy (Jazzy) keeps them in ``Node._parameter_overrides`` and offers no public accessor;
+    without them an unknown key in a params file would be ignored silently.
+    """
     overrides = getattr(node, '_parameter_overrides', {})
     return {name: parameter.value for name, parameter in overrides.items()}
 
@@ -429,6 +433,18 @@ class GloveBridgeNode(Node):
         self.get_logger().info(
             'parameters changed: ' + ', '.join(f'{k}={v}' for k, v in sorted(changes.items())))
         return SetParametersResult(successful=True)
+
+    def on_shutdown(self) -> None:
+        """One summary line when the node stops (called by :func:`run_node`)."""
+        counters = self.core.counters
+        rejected = ', '.join(f'{reason.name.lower()} {count}'
+                             for reason, count in counters.rejected.items() if count) or 'none'
+        p50, p99 = self._latency_stamp.percentiles_us(50, 99)
+        self.get_logger().info(
+            f'summary: {counters.frames_accepted} frames accepted, rejected: {rejected}; '
+            f'{counters.holds} hold(s), {counters.resumes} resume(s), '
+            f'{counters.limited_frames} rate-limited; glove stamp -> reference latency '
+            f'p50 {p50:.0f} us, p99 {p99:.0f} us')
 
     # -- diagnostics ----------------------------------------------------------------------
 
