@@ -4,10 +4,10 @@
 # Each value: [unit] and source: "Table 1"/"paper ..." from the paper, "chosen" (reason given)
 # or "gap fill" where the paper leaves something open (see docs/control.md).
 # Interval keys (`bounds.*`) are [lower, upper] pairs.
-# Per-joint overrides: joints.<joint>.<group>.<key>, e.g.
-#   joints: {index_pip: {impedance: {k_d_nm_per_rad: 0.8}}}
-# The node's own joint selection is the parameter `joints` (a list), given on the command line
-# (-p joints:=[index_abd,index_mcp,index_pip]); a params file can hold only one of the two forms.
+# Per-joint overrides: overrides.<joint>.<group>.<key>, e.g.
+#   overrides: {index_pip: {impedance: {k_d_nm_per_rad: 0.8}}}
+# Node parameters: `joints` (list, default all 12; e.g. -p joints:=[index_abd,index_mcp,index_pip]),
+# `state_timeout` [s], `stop_ramp_time` [s], `nominal_period` [s] (see docs/interfaces.md).
 # `dlr-hand design-smc` prints the sliding mode gains and the margins of (17) and (18).
 joint_controller:
   ros__parameters:

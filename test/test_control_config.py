@@ -81,7 +81,7 @@ def test_flat_ros_parameters_with_per_joint_overrides():
         'smc.c1': 10000.0,
         'smc.c2': 250,                                    # ints are accepted for floats
         'impedance.k_d_nm_per_rad': 0.8,
-        'joints.index_pip.impedance.k_d_nm_per_rad': 1.2,
+        'overrides.index_pip.impedance.k_d_nm_per_rad': 1.2,
         'joints.thumb_abd.observer.enabled': False,       # a joint this controller does not run
         'joints': ['index_mcp', 'index_pip'],             # the node's selection: ignored
         'use_sim_time': True,
@@ -112,10 +112,10 @@ def test_flat_ros_parameters_with_per_joint_overrides():
                                                     r'motor.damping_nm_s_per_rad'),
     ({'observer.release_hysteresis_nm': 0.003}, r'observer.release_hysteresis_nm = 0.003 N·m '
                                                 r'must be below observer.torque_threshold_nm'),
-    ({'joints.index_pip.impedance.kp': 1.0}, r"'joints.index_pip.impedance.kp': unknown "
+    ({'overrides.index_pip.impedance.kp': 1.0}, r"'overrides.index_pip.impedance.kp': unknown "
                                              r"parameter 'impedance.kp'"),
     ({'joints.pinky_pip.impedance.k_d_nm_per_rad': 1.0}, r"names unknown joint 'pinky_pip'"),
-    ({'joints.index_pip.current_limit_a': 0.0}, r"'joints.index_pip.current_limit_a': "
+    ({'overrides.index_pip.current_limit_a': 0.0}, r"'overrides.index_pip.current_limit_a': "
                                                 r"parameter 'current_limit_a' = 0.0 is out of"),
 ])
 def test_bad_parameters_are_config_errors_naming_the_key(flat, message):
@@ -125,7 +125,7 @@ def test_bad_parameters_are_config_errors_naming_the_key(flat, message):
 
 def test_a_design_violating_17_or_18_cannot_be_configured():
     with pytest.raises(DesignError, match=r"joint 'index_pip': condition \(17\)"):
-        config_from_parameters({'joints.index_pip.smc.c2': 100.0}, JOINT_NAMES)
+        config_from_parameters({'overrides.index_pip.smc.c2': 100.0}, JOINT_NAMES)
     with pytest.raises(DesignError, match=r'condition \(18\)'):
         config_from_parameters({'smc.c1': 1.0e6, 'smc.c2': 7000.0}, JOINT_NAMES)
 

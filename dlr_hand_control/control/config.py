@@ -3,7 +3,8 @@
 ROS 2 hands a node its parameters as a flat mapping of dotted names (``smc.c1``,
 ``impedance.k_d_nm_per_rad``); a params file nests them under
 ``joint_controller: ros__parameters:``. Per-joint overrides are
-``joints.<joint>.<key>`` (e.g. ``joints.index_pip.impedance.k_d_nm_per_rad``). Unknown keys,
+``overrides.<joint>.<key>`` (e.g. ``overrides.index_pip.impedance.k_d_nm_per_rad``; the
+node's own ``joints`` parameter is the list of joints it drives). Unknown keys,
 wrong types and out-of-range values are a :class:`~dlr_hand_control.errors.ConfigError` naming
 the key; a design that violates (17)/(18) is a :class:`~dlr_hand_control.errors.DesignError`.
 """
@@ -33,6 +34,8 @@ if TYPE_CHECKING:
     from collections.abc import Collection, Mapping, Sequence
 
 NODE_NAME = 'joint_controller'
+#: Per-joint overrides are ``overrides.<joint>.<key>``.
+OVERRIDE_PREFIX = 'overrides.'
 #: Keys a node may carry that are not controller settings (ignored by the loader).
 NODE_KEYS: frozenset[str] = frozenset({'use_sim_time'})
 _EXTRA_HAND = re.compile(r'^hand\d+_(.+)$')
@@ -78,10 +81,10 @@ def parse_flat_parameters(
     for key, value in flat.items():
         if key in ignore or (key == 'joints' and isinstance(value, list | tuple)):
             continue
-        if not key.startswith('joints.'):
+        if not key.startswith(OVERRIDE_PREFIX):
             values[key] = check_value(key, value)
             continue
-        joint, _, sub_key = key.removeprefix('joints.').partition('.')
+        joint, _, sub_key = key.removeprefix(OVERRIDE_PREFIX).partition('.')
         if joint not in names and not _is_hand_joint(joint):
             msg = f'parameter {key!r} names unknown joint {joint!r}'
             raise ConfigError(msg)
@@ -261,5 +264,5 @@ def render_parameters_yaml(indent: str = '    ') -> str:
 
 
 def known_keys() -> tuple[str, ...]:
-    """Every key a params file may set (without the per-joint ``joints.<joint>.`` prefix)."""
+    """Every key a params file may set (without the per-joint ``overrides.<joint>.`` prefix)."""
     return tuple(SPECS_BY_KEY)
