@@ -82,7 +82,7 @@ def test_flat_ros_parameters_with_per_joint_overrides():
         'smc.c2': 250,                                    # ints are accepted for floats
         'impedance.k_d_nm_per_rad': 0.8,
         'overrides.index_pip.impedance.k_d_nm_per_rad': 1.2,
-        'joints.thumb_abd.observer.enabled': False,       # a joint this controller does not run
+        'overrides.thumb_abd.observer.enabled': False,       # a joint this controller does not run
         'joints': ['index_mcp', 'index_pip'],             # the node's selection: ignored
         'use_sim_time': True,
     }, ('index_mcp', 'index_pip'))
@@ -114,7 +114,7 @@ def test_flat_ros_parameters_with_per_joint_overrides():
                                                 r'must be below observer.torque_threshold_nm'),
     ({'overrides.index_pip.impedance.kp': 1.0}, r"'overrides.index_pip.impedance.kp': unknown "
                                              r"parameter 'impedance.kp'"),
-    ({'joints.pinky_pip.impedance.k_d_nm_per_rad': 1.0}, r"names unknown joint 'pinky_pip'"),
+    ({'overrides.pinky_pip.impedance.k_d_nm_per_rad': 1.0}, r"names unknown joint 'pinky_pip'"),
     ({'overrides.index_pip.current_limit_a': 0.0}, r"'overrides.index_pip.current_limit_a': "
                                                 r"parameter 'current_limit_a' = 0.0 is out of"),
 ])
@@ -159,7 +159,7 @@ def test_nested_file_with_per_joint_overrides_and_wildcard_section(tmp_path):
     path = tmp_path / 'params.yaml'
     path.write_text(yaml.safe_dump({'/**': {'ros__parameters': {
         'observer': {'min_dwell_s': 0.1},
-        'joints': {'index_pip': {'observer': {'torque_threshold_nm': 0.004}}},
+        'overrides': {'index_pip': {'observer': {'torque_threshold_nm': 0.004}}},
     }}}), encoding='utf-8')
     config = load_controller_config(path, ('index_mcp', 'index_pip'))
     assert config.joints[0].observer.torque_threshold_nm == 0.0025
