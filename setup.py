@@ -28,6 +28,7 @@ setup(
     entry_points={
         'console_scripts': [
             'dlr-hand = dlr_hand_control.cli:main',
+            'hand_sim = dlr_hand_sim.hand_sim:main',
             'joint_controller = dlr_hand_control.joint_controller:main',
             'glove_bridge = dlr_hand_control.glove_bridge:main',
             'glove_publisher = dlr_hand_sim.glove_publisher:main',
