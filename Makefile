@@ -26,9 +26,12 @@ pytest: venv
 
 test: lint typecheck pytest
 
-# Until the full teleoperation demo lands, the demo is the plant characterisation.
+# Until the full teleoperation demo lands, the demo is the plant characterisation and the
+# paper's four Fig. 7 experiments, run offline.
 demo: venv
 	$(BIN)/dlr-hand plant-report
+	for experiment in fig7a fig7b fig7c fig7d; do \
+		$(BIN)/dlr-hand experiment $$experiment --offline || exit 1; done
 
 bench: venv
 	$(BIN)/python -m bench
