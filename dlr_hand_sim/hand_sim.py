@@ -125,8 +125,9 @@ class HandSimNode(Node):
             self.set_parameters([Parameter('use_sim_time', value=True)])
         self._state = self._initial_state()
         self._last_measurement = self._plant.measure(self._state)
+        # Lockstep has its own watchdog (LockstepGate.overdue); the table's never fires there.
         self._commands = CommandTable(config.joint_names, timeout_ns=(
-            config.lockstep_timeout_ns if self._lockstep else config.command_timeout_ns))
+            2**62 if self._lockstep else config.command_timeout_ns))
         expected = np.isin(np.array(config.joint_names), np.array(config.lockstep_joints,
                                                                   dtype=object))
         self._gate = LockstepGate(len(config.joint_names), expected)
@@ -265,8 +266,6 @@ class HandSimNode(Node):
                 self._commands.timeout_ns = config.command_timeout_ns
         if 'lockstep_timeout' in updates:
             config = replace(config, lockstep_timeout_ns=updates['lockstep_timeout'])
-            if self._lockstep:
-                self._commands.timeout_ns = config.lockstep_timeout_ns
         if 'initial_positions' in updates:
             config = replace(config, initial_positions_rad=updates['initial_positions'])
         self._config = config
@@ -346,23 +345,26 @@ class HandSimNode(Node):
                                                     self._config.period_s)
         stamp_ns = self._state.time_ns
         self._publish(measurement, stamp_ns)
-        self._gate.advance(stamp_ns)
+        self._gate.advance(stamp_ns, self._last_publish_wall_ns)
         self._rate.tick()
         self._stats.cost(time.monotonic_ns() - start_ns)
 
     def _on_lockstep_timer(self) -> None:
         """Lockstep housekeeping on wall time: watchdog, start-up and re-publishing."""
         now_ns = time.monotonic_ns()
-        expired = self._commands.expire(now_ns)
-        if expired.size:
-            self._log_timeout(expired)
-            if self._gate.ready(self._commands.active):
+        commands, gate = self._commands, self._gate
+        overdue = gate.overdue(commands.active, now_ns, self._config.lockstep_timeout_ns)
+        if overdue.size:
+            commands.drop(overdue)
+            self._log_timeout(overdue)
+            if gate.ready(commands.active):
                 self._lockstep_step()
                 return
         if (self._last_publish_wall_ns < 0
                 or now_ns - self._last_publish_wall_ns >= self._config.republish_period_ns):
             # Same stamp again: a controller that already answered it sees a repeat.
-            self._publish(self._last_measurement, self._gate.state_stamp_ns)
+            self._publish(self._last_measurement, gate.state_stamp_ns)
+            gate.published(self._last_publish_wall_ns)
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
@@ -378,8 +380,8 @@ class HandSimNode(Node):
         self._commands.reset()
         measurement = self._plant.measure(self._state)
         if self._lockstep:
-            self._gate.restart(time_ns)
             self._publish(measurement, time_ns)
+            self._gate.restart(time_ns, self._last_publish_wall_ns)
         else:
             self._last_measurement = measurement
         text = (f'reset to the initial state at simulation time {time_ns / 1e9:.3f} s; '
@@ -432,10 +434,15 @@ class HandSimNode(Node):
         self._last_reject_log_ns = now_ns
         self._rejects_since_log = 0
 
+    def _watchdog_timeout_ns(self) -> int:
+        config = self._config
+        return config.lockstep_timeout_ns if self._lockstep else config.command_timeout_ns
+
     def _log_timeout(self, indices: Any) -> None:
-        timeout_ms = self._commands.timeout_ns / 1e6
+        timeout_ms = self._watchdog_timeout_ns() / 1e6
+        what = 'no answer to the latest state' if self._lockstep else 'no command'
         self.get_logger().warning(
-            f'watchdog: no command for {timeout_ms:g} ms for '
+            f'watchdog: {what} for {timeout_ms:g} ms for '
             f'{", ".join(self._commands.names_of(indices))}: 0 A applied')
 
     def _log_recovered(self) -> None:
@@ -506,7 +513,7 @@ class HandSimNode(Node):
              ('rejected_recently', new_rejects), *reject_values]))
 
         timed_out = commands.names_of(commands.timed_out)
-        timeout_s = commands.timeout_ns / 1e9
+        timeout_s = self._watchdog_timeout_ns() / 1e9
         if timed_out:
             watchdog = diagnostic_status(
                 f'{name}: watchdog', WARN,

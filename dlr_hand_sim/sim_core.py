@@ -384,6 +384,11 @@ class CommandTable:
                                 else _NEVER_NS)
         return indices
 
+    def drop(self, indices: IndexArray) -> None:
+        """Zero and deactivate these joints (the lockstep watchdog's verdict)."""
+        self.current_a[indices] = 0.0
+        self.active[indices] = False
+
     def reset(self) -> None:
         """Forget every command (0 A everywhere, nothing commanded); counters are kept."""
         self.current_a[:] = 0.0
@@ -420,6 +425,9 @@ class LockstepGate:
       watchdog drops it.
     * A command answers the latest state when it is accepted while that state is the latest
       (the node checks stamps through :meth:`CommandTable.submit`).
+    * Watchdog (wall time): :meth:`overdue` names the active joints that have not answered the
+      latest state within a timeout after it was first published. Joints that did answer are
+      waiting for the simulation, not dead, so silence alone is not held against them.
     """
 
     def __init__(self, joint_count: int, expected: BoolArray) -> None:
@@ -430,6 +438,7 @@ class LockstepGate:
         self.answered: BoolArray = np.zeros(joint_count, dtype=bool)
         self.started = False
         self.state_stamp_ns = 0
+        self.state_wall_ns = -1  # wall time the latest state was first published (-1: not yet)
 
     def mark(self, indices: IndexArray) -> None:
         """Record that these joints answered the latest state."""
@@ -450,17 +459,31 @@ class LockstepGate:
         mask: BoolArray = self.needed(active) & ~self.answered
         return mask
 
-    def advance(self, stamp_ns: int) -> None:
+    def overdue(self, active: BoolArray, now_ns: int, timeout_ns: int) -> IndexArray:
+        """Active joints that have not answered a state published more than ``timeout_ns`` ago."""
+        if self.state_wall_ns < 0 or now_ns - self.state_wall_ns <= timeout_ns:
+            return _NO_INDICES
+        indices: IndexArray = np.flatnonzero(active & ~self.answered)
+        return indices
+
+    def published(self, now_ns: int) -> None:
+        """The latest state went out at wall time ``now_ns`` (re-publishing keeps the first)."""
+        if self.state_wall_ns < 0:
+            self.state_wall_ns = now_ns
+
+    def advance(self, stamp_ns: int, now_ns: int) -> None:
         """A step was taken and its state published with ``stamp_ns``: wait for new answers."""
         self.started = True
         self.answered[:] = False
         self.state_stamp_ns = int(stamp_ns)
+        self.state_wall_ns = now_ns
 
-    def restart(self, stamp_ns: int) -> None:
+    def restart(self, stamp_ns: int, now_ns: int) -> None:
         """Back to the start condition (after ``~/reset``): wait for the expected joints."""
         self.started = False
         self.answered[:] = False
         self.state_stamp_ns = int(stamp_ns)
+        self.state_wall_ns = now_ns
 
 
 class LoopStats:

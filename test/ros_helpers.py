@@ -2,7 +2,7 @@
 
 Use from a test module::
 
-    from ros_helpers import RosHarness, ros_harness  # noqa: F401  (fixture)
+    from ros_helpers import RosHarness  # fixtures ros_harness, module_ros_harness: conftest.py
 
     pytestmark = pytest.mark.ros
 
@@ -105,6 +105,7 @@ class Collector:
 
     messages: list[Any] = field(default_factory=list)
     times_s: list[float] = field(default_factory=list)
+    subscription: Any = None
 
     def __call__(self, msg: Any) -> None:
         self.messages.append(msg)
@@ -183,10 +184,17 @@ class RosHarness:
 
     # -------------------------------------------------------------------------------- talking
     def collect(self, topic: str, msg_type: Any, qos: QoSProfile = DEEP_QOS) -> Collector:
-        """Subscribe and keep every message of ``topic``."""
+        """Subscribe and keep every message of ``topic`` (until :meth:`forget`)."""
         collector = Collector()
-        self.node.create_subscription(msg_type, topic, collector, qos)
+        collector.subscription = self.node.create_subscription(msg_type, topic, collector, qos)
         return collector
+
+    def forget(self, *collectors: Collector) -> None:
+        """Unsubscribe collectors (a module-wide harness outlives the tests that collect)."""
+        for collector in collectors:
+            if collector.subscription is not None:
+                self.node.destroy_subscription(collector.subscription)
+                collector.subscription = None
 
     def spin(self, seconds: float, until: Callable[[], bool] | None = None) -> bool:
         """Spin for ``seconds``, or until ``until()`` holds (returns whether it did)."""

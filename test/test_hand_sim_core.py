@@ -180,18 +180,28 @@ def test_lockstep_gate_start_then_active_set():
     gate.mark(commands.submit(['index_pip'], [0.1], 0, 0))  # an extra joint joins the start
     gate.mark(commands.submit(['thumb_pip'], [0.1], 0, 0))
     assert gate.ready(commands.active)
-    gate.advance(MS)
+    gate.advance(MS, now_ns=0)
     assert gate.started and gate.state_stamp_ns == MS
     gate.mark(commands.submit(['thumb_abd', 'thumb_mcp', 'thumb_pip'], [0.0] * 3, MS, 1))
     assert not gate.ready(commands.active)  # index_pip is in the set now
-    commands.expire(commands.timeout_ns + 10)  # ... until the watchdog drops it
-    commands.submit(['thumb_abd', 'thumb_mcp', 'thumb_pip'], [0.0] * 3, MS,
-                    commands.timeout_ns + 10)
+    # Watchdog: only joints that have not answered are overdue, and only after the timeout;
+    # re-publishing the same state does not restart the clock.
+    gate.published(200 * MS)
+    assert gate.overdue(commands.active, 300 * MS, 300 * MS).size == 0
+    overdue = gate.overdue(commands.active, 300 * MS + 1, 300 * MS)
+    assert commands.names_of(overdue) == ['index_pip']
+    commands.drop(overdue)
+    assert commands.current_a[JOINT_NAMES.index('index_pip')] == 0.0
     assert gate.ready(commands.active)
-    gate.advance(2 * MS)
-    commands.expire(10 * commands.timeout_ns)
+    gate.advance(2 * MS, now_ns=400 * MS)
+    assert gate.overdue(commands.active, 500 * MS, 300 * MS).size == 0
+    assert commands.names_of(gate.overdue(commands.active, 701 * MS, 300 * MS)) == [
+        'thumb_abd', 'thumb_mcp', 'thumb_pip']
+    commands.drop(gate.overdue(commands.active, 701 * MS, 300 * MS))
     assert not gate.ready(commands.active)  # nobody commanding: lockstep stalls
-    gate.restart(3 * MS)
+    gate.mark(commands.submit(['index_pip'], [0.2], 2 * MS, 800 * MS))  # a controller returns
+    assert gate.ready(commands.active)
+    gate.restart(3 * MS, now_ns=900 * MS)
     assert not gate.started
 
 
