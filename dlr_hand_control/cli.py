@@ -22,6 +22,7 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
     'dlr_hand_control.cli_design',
     'dlr_hand_control.cli_experiment',
     'dlr_hand_control.cli_glove',
+    'dlr_hand_control.cli_bag',
 )
 
 
