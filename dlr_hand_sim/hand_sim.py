@@ -135,6 +135,7 @@ class HandSimNode(Node):
         self._rate = RateCounter()
         self._diag_snapshot = (0, 0, 0)  # steps, late steps, rejected at the last report
         self._last_reject_log_ns = 0
+        self._watchdog_log: dict[str, tuple[int, int]] = {}  # kind: last log [ns], unlogged
         self._rejects_since_log = 0
         self._last_publish_wall_ns = -1
         self._last_stamp_ns = 0
@@ -441,14 +442,26 @@ class HandSimNode(Node):
     def _log_timeout(self, indices: Any) -> None:
         timeout_ms = self._watchdog_timeout_ns() / 1e6
         what = 'no answer to the latest state' if self._lockstep else 'no command'
-        self.get_logger().warning(
-            f'watchdog: {what} for {timeout_ms:g} ms for '
-            f'{", ".join(self._commands.names_of(indices))}: 0 A applied')
+        self._log_watchdog('timeout', self.get_logger().warning,
+                           f'watchdog: {what} for {timeout_ms:g} ms for '
+                           f'{", ".join(self._commands.names_of(indices))}: 0 A applied')
 
     def _log_recovered(self) -> None:
-        self.get_logger().info(
-            f'watchdog: commands are back for {", ".join(self._commands.recovered)}')
+        self._log_watchdog('back', self.get_logger().info, 'watchdog: commands are back for '
+                           f'{", ".join(self._commands.recovered)}')
         self._commands.recovered.clear()
+
+    def _log_watchdog(self, kind: str, log: Any, text: str) -> None:
+        """Watchdog events, at most about one line per second and kind when a controller flaps."""
+        now_ns = time.monotonic_ns()
+        last_ns, unlogged = self._watchdog_log.get(kind, (0, 0))
+        if now_ns - last_ns < _REJECT_LOG_PERIOD_NS:
+            self._watchdog_log[kind] = (last_ns, unlogged + 1)
+            return
+        if unlogged:
+            text += f' ({unlogged} more such events in the last second)'
+        log(text)
+        self._watchdog_log[kind] = (now_ns, 0)
 
     # ---------------------------------------------------------------------------- diagnostics
     def _collect_diagnostics(self) -> list[DiagnosticStatus]:
