@@ -23,6 +23,7 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
     'dlr_hand_control.cli_experiment',
     'dlr_hand_control.cli_glove',
     'dlr_hand_control.cli_bag',
+    'dlr_hand_control.cli_bringup',
 )
 
 
