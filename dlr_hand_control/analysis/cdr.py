@@ -21,6 +21,8 @@ from typing import TYPE_CHECKING, Any, Generic, NamedTuple, TypeVar
 import numpy as np
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
     from dlr_hand_control.bag.scan import MessageBlock
 
 _ENCAPSULATION = 4
@@ -88,7 +90,8 @@ class _Cursor:
     def doubles(self) -> tuple[int, int]:
         """Skip a float64 sequence; return (offset of the first double, count)."""
         count = self.u32(check=True)
-        self.align(8)
+        if count:  # an empty sequence has no element to align (as fastcdr and rosbags do)
+            self.align(8)
         offset = self.pos
         self.pos += 8 * count
         if self.pos > len(self.data):
@@ -399,3 +402,107 @@ class TrajectoryDecoder:
             out.append(TrajectoryGroup(names, stamp[order], log[order], pos[order], vel[order],
                                        acc[order], eff[order], tfs[order]))
         return out
+
+
+# -- encoding (synthetic recordings, benchmarks; the inverse of the decoders) ----------------
+
+
+class _Encoder:
+    """Builds one CDR payload field by field (little endian, XCDR1 alignment)."""
+
+    def __init__(self) -> None:
+        self.buffer = bytearray(b'\x00\x01\x00\x00')
+        self.doubles_at: list[int] = []
+        self.stamps_at: list[int] = []
+
+    def align(self, size: int) -> None:
+        rel = len(self.buffer) - _ENCAPSULATION
+        self.buffer.extend(b'\x00' * ((-rel) % size))
+
+    def u32(self, value: int) -> None:
+        self.align(4)
+        self.buffer.extend(struct.pack('<I', value))
+
+    def time(self) -> None:
+        self.align(4)
+        self.stamps_at.append(len(self.buffer))
+        self.buffer.extend(b'\x00' * 8)
+
+    def string(self, text: str) -> None:
+        data = text.encode('utf-8') + b'\x00'
+        self.u32(len(data))
+        self.buffer.extend(data)
+
+    def doubles(self, count: int) -> None:
+        self.u32(count)
+        if count:
+            self.align(8)
+        self.doubles_at.append(len(self.buffer))
+        self.buffer.extend(b'\x00' * (8 * count))
+
+
+def _fill(template: _Encoder, stamps_ns: Sequence[np.ndarray],
+          arrays: Sequence[np.ndarray | None]) -> list[bytes]:
+    rows = np.tile(np.frombuffer(bytes(template.buffer), dtype=np.uint8),
+                   (len(stamps_ns[0]), 1))
+    for offset, stamp in zip(template.stamps_at, stamps_ns, strict=True):
+        sec, nanosec = np.divmod(np.asarray(stamp, dtype=np.int64), 1_000_000_000)
+        rows[:, offset:offset + 4] = sec.astype('<i4').view(np.uint8).reshape(-1, 4)
+        rows[:, offset + 4:offset + 8] = nanosec.astype('<u4').view(np.uint8).reshape(-1, 4)
+    for offset, values in zip(template.doubles_at, arrays, strict=True):
+        if values is None or not values.shape[1]:
+            continue
+        data = np.ascontiguousarray(values, dtype='<f8').view(np.uint8)
+        rows[:, offset:offset + data.shape[1]] = data
+    return [row.tobytes() for row in rows]
+
+
+def encode_joint_states(
+    names: Sequence[str],
+    stamp_ns: np.ndarray,
+    position: np.ndarray | None,
+    velocity: np.ndarray | None = None,
+    effort: np.ndarray | None = None,
+    *,
+    frame_id: str = '',
+) -> list[bytes]:
+    """CDR payloads of ``sensor_msgs/JointState`` messages, one per row (vectorised).
+
+    Arrays are ``(messages, len(names))``; None leaves that array empty in every message.
+    """
+    template = _Encoder()
+    template.time()
+    template.string(frame_id)
+    template.u32(len(names))
+    for name in names:
+        template.string(name)
+    arrays = (position, velocity, effort)
+    for values in arrays:
+        template.doubles(0 if values is None else len(names))
+    return _fill(template, [stamp_ns], arrays)
+
+
+def encode_trajectories(
+    names: Sequence[str],
+    stamp_ns: np.ndarray,
+    positions: np.ndarray,
+    velocities: np.ndarray | None = None,
+    accelerations: np.ndarray | None = None,
+    effort: np.ndarray | None = None,
+    time_from_start_ns: np.ndarray | None = None,
+) -> list[bytes]:
+    """CDR payloads of one-point ``trajectory_msgs/JointTrajectory`` messages, one per row."""
+    template = _Encoder()
+    template.time()
+    template.string('')
+    template.u32(len(names))
+    for name in names:
+        template.string(name)
+    template.u32(1)
+    arrays = (positions, velocities, accelerations, effort)
+    for values in arrays:
+        template.doubles(0 if values is None else len(names))
+    template.time()
+    tfs = (np.zeros(len(stamp_ns), dtype=np.int64) if time_from_start_ns is None
+           else time_from_start_ns)
+    return _fill(template, [stamp_ns, tfs], arrays)

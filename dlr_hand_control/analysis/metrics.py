@@ -8,7 +8,8 @@ Definitions (docs/bags.md has the same text):
 * **Free-motion tracking error** e = θ_d − θ over the samples in free mode (all samples when
   no mode is recorded): RMS and max |e|.
 * **Step**: a change of the reference target by at least ``step_min_deg`` that is then held
-  for at least ``step_hold_s``. Over the hold: *overshoot* = the largest excursion of θ past the
+  for at least ``step_hold_s`` (a hold ends at the next target change or switch into contact).
+  Over the hold: *overshoot* = the largest excursion of θ past the
   new target, in the step's direction (0 if none); *settling time* = time from the step until θ
   stays inside ±``settle_band_deg`` of the target for the rest of the hold (None if it never
   does); *final error* = mean(θ − target) over the last 0.2 s of the hold.
@@ -141,6 +142,7 @@ def step_metrics(
     step_hold_s: float = 0.5,
     settle_band_deg: float = 0.2,
     final_window_s: float = 0.2,
+    interruptions_s: np.ndarray | None = None,
 ) -> tuple[StepMetrics, ...]:
     """Steps of a reference target track and the joint's response to each (see module doc).
 
@@ -151,6 +153,8 @@ def step_metrics(
         step_hold_s: The target must then stay (within 1e-6 rad) for this long [s].
         settle_band_deg: Half-width of the settling band [deg].
         final_window_s: Window at the end of the hold for the final error [s].
+        interruptions_s: Times that end a hold early (e.g. switches into contact: a step
+            response is judged in free motion only).
     """
     finite = np.isfinite(ref_rad)
     ref_t_s, ref_rad = ref_t_s[finite], ref_rad[finite]
@@ -163,6 +167,10 @@ def step_metrics(
         start, target, before = ref_t_s[index], ref_rad[index], ref_rad[index - 1]
         following = changes[position + 1] if position + 1 < len(changes) else None
         end = ref_t_s[following] if following is not None else t_s[-1]
+        if interruptions_s is not None:
+            later = interruptions_s[interruptions_s > start]
+            if later.size:
+                end = min(end, float(later.min()))
         if abs(target - before) < np.deg2rad(step_min_deg) or end - start < step_hold_s:
             continue
         window = (t_s >= start) & (t_s < end) & np.isfinite(theta_rad)

@@ -214,10 +214,15 @@ def analyze_joint(data: HandData, joint: str, options: AnalysisOptions) -> Joint
     free_error = error_stats(np.rad2deg(theta_d - theta), free)
     steps: tuple[StepMetrics, ...] = ()
     if ref is not None and ref.t_ns.size:
+        contact_starts = None
+        if ctl is not None and ctl.t_ns.size:
+            contact_starts = np.array([m.t_s for m in mode_switches((ctl.t_ns - t0) / 1e9,
+                                                                     ctl.mode) if m.to_contact])
         steps = step_metrics(t_s, theta, (ref.t_ns - t0) / 1e9, ref.position_rad,
                              step_min_deg=options.step_min_deg,
                              step_hold_s=options.step_hold_s,
-                             settle_band_deg=options.settle_band_deg)
+                             settle_band_deg=options.settle_band_deg,
+                             interruptions_s=contact_starts)
     elif js is not None:
         notes.append('no /hand/reference for this joint: steps not evaluated')
 

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any, Literal, NamedTuple
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import ConnectionExtRosbag2
 from rosbags.rosbag2 import ReaderError
+from ruamel.yaml import YAML, YAMLError
 
 from .errors import BagCorruptError, BagMissingError
 
@@ -204,10 +205,11 @@ class BagReader:
         topics: dict[str, TopicInfo] = {}
         for connection in reader.connections:
             topics[connection.topic] = _merge_topic(topics.get(connection.topic), connection)
-        sub = reader.readers[0]
-        listed = [self.path / Path(f['path']).name for f in getattr(sub, 'files', [])]
+        document = _metadata_document(self.path)
+        listed = [self.path / Path(str(p)).name
+                  for p in document.get('relative_file_paths', None) or []]
         files = tuple(listed) if listed else tuple(mcap_files(self.path))
-        custom = getattr(getattr(sub, 'metadata', None), 'custom', None) or {}
+        custom = document.get('custom_data', None) or {}
         count = sum(t.message_count for t in topics.values())
         return BagInfo(
             path=self.path,
@@ -218,6 +220,16 @@ class BagReader:
             topics=topics,
             custom_data={str(k): str(v) for k, v in custom.items()},
         )
+
+
+def _metadata_document(path: Path) -> dict[str, Any]:
+    """The ``rosbag2_bagfile_information`` mapping of metadata.yaml ({} if unreadable)."""
+    try:
+        document = YAML(typ='safe').load((path / 'metadata.yaml').read_text(encoding='utf-8'))
+        info = document['rosbag2_bagfile_information']
+    except (OSError, KeyError, TypeError, YAMLError):
+        return {}
+    return info if isinstance(info, dict) else {}
 
 
 def _merge_topic(previous: TopicInfo | None, connection: Connection) -> TopicInfo:
