@@ -430,3 +430,36 @@ def test_lockstep_drops_a_dead_controller_after_the_wall_timeout(ros_harness: Ro
                              lambda v: v['level'] == 1 and 'thumb_pip' in v['timed_out'])
     assert 'index_pip' not in status['timed_out']
     index.close(harness)
+
+
+# ------------------------------------------------------------------------- start-up validation
+@pytest.mark.parametrize(('override', 'message'), [
+    ('plant.motor.current_limit_a:=-1.0',
+     "parameter 'motor.current_limit_a' = -1.0 is out of range [0.001, 100] A"),
+    ('plant.motor.current_limit_a:=fast', "parameter 'motor.current_limit_a' must be a number"),
+    ('publish_rate:=0', "parameter 'publish_rate' = 0 is out of range"),
+    ('bogus_key:=1', "unknown parameter 'bogus_key'"),
+    ('plant.joints.pinky_pip.limits.upper_rad:=1.0', "names unknown joint 'pinky_pip'"),
+    ('plant.joints.index_pip.environment.lower_obstacle_rad:=0.5',
+     "'index_pip': environment.lower_obstacle_rad must be below"),
+])
+def test_bad_parameters_stop_the_node_at_start_with_one_clear_line(ros_harness: RosHarness,
+                                                                     override: str, message: str):
+    process = ros_harness.start_node('bad', 'hand_sim', '--ros-args', '--params-file',
+                                     'config/hand_sim.yaml', '-p', override,
+                                     '-p', 'plant.joints.index_pip.environment.'
+                                           'upper_obstacle_rad:=0.4')
+    assert process.wait(timeout=30) == 2, ros_harness.log('bad')
+    fatal = [line for line in ros_harness.log('bad').splitlines() if '[FATAL]' in line]
+    assert len(fatal) == 1 and message in fatal[0], ros_harness.log('bad')
+    assert 'Traceback' not in ros_harness.log('bad')
+
+
+def test_help_lists_the_options():
+    import subprocess
+
+    from ros_helpers import command_for
+
+    result = subprocess.run([*command_for('hand_sim'), '--help'], capture_output=True,
+                            text=True, timeout=60, check=False)
+    assert result.returncode == 0 and '--executor' in result.stdout
