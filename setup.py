@@ -32,6 +32,8 @@ setup(
             'joint_controller = dlr_hand_control.joint_controller:main',
             'glove_bridge = dlr_hand_control.glove_bridge:main',
             'glove_publisher = dlr_hand_sim.glove_publisher:main',
+            'bag_recorder = dlr_hand_control.bag_recorder:main',
+            'bag_player = dlr_hand_control.bag_player:main',
         ],
     },
 )
