@@ -16,6 +16,7 @@ from dlr_hand_control.experiments.runner import Recording, run_scenario
 from dlr_hand_control.experiments.scenarios import (
     EXPERIMENT_NAMES,
     JOINT,
+    OBSTACLE_STIFFNESS_NM_PER_RAD,
     Scenario,
     fig7a,
     fig7b,
@@ -24,8 +25,11 @@ from dlr_hand_control.experiments.scenarios import (
 )
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
     from pathlib import Path
 
+    from dlr_hand_control.control import ControllerConfig
+    from dlr_hand_control.experiments.runner import SteppedController
     from dlr_hand_sim.plant import PlantParams
 
 
@@ -52,6 +56,8 @@ def run_experiment(
     config_path: str | Path | None = None,
     plant_params: PlantParams | None = None,
     dt_s: float = 1e-3,
+    obstacle_stiffness_nm_per_rad: float = OBSTACLE_STIFFNESS_NM_PER_RAD,
+    controller_factory: Callable[[ControllerConfig], SteppedController] | None = None,
 ) -> tuple[ExperimentResult, Recording]:
     """Run one experiment offline and compute its metrics.
 
@@ -62,11 +68,16 @@ def run_experiment(
         config_path: Controller params file (default config/joint_controller.yaml).
         plant_params: Plant parameters (default: the hand_sim defaults).
         dt_s: Control period [s].
+        obstacle_stiffness_nm_per_rad: K_e of the scenario's obstacles [N·m/rad].
+        controller_factory: Builds the controller from the loaded config (default: the
+            parallel controller); e.g. a baseline position controller.
     """
     scenario = build_scenario(name, backlash_compensation=backlash_compensation,
                               observer=observer)
-    recording = run_scenario(scenario, config_path=config_path, plant_params=plant_params,
-                             dt_s=dt_s)
+    recording = run_scenario(
+        scenario, config_path=config_path, plant_params=plant_params, dt_s=dt_s,
+        obstacle_stiffness_nm_per_rad=obstacle_stiffness_nm_per_rad,
+        controller_factory=controller_factory)
     return METRICS[name](recording), recording
 
 

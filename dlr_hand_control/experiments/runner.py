@@ -9,7 +9,7 @@ their start angle.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -30,13 +30,26 @@ from dlr_hand_control.experiments.scenarios import (
 from dlr_hand_sim.plant import HandPlant, default_plant_params
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
     from pathlib import Path
 
     from dlr_hand_control.control import ControllerConfig
+    from dlr_hand_control.control.controller import MeasurementLike
     from dlr_hand_control.experiments.scenarios import Scenario
     from dlr_hand_sim.plant import PlantParams
 
 FloatArray = np.ndarray[Any, np.dtype[np.float64]]
+
+
+class SteppedController(Protocol):
+    """What the runner steps: :class:`ParallelController` or another position controller."""
+
+    def initial_state(self, measurement: MeasurementLike) -> Any:
+        """The controller's memory at the start (from the first measurement)."""
+
+    def step(self, state: Any, measurement: MeasurementLike, reference: JointReference,
+             dt_s: float) -> tuple[FloatArray, Any, ControllerStatus]:
+        """One cycle: (current command [A], new memory, status)."""
 
 #: Per-cycle signals recorded for every joint, (steps, joints) each.
 MEASURED = ('joint_angle_rad', 'joint_velocity_rad_s', 'joint_torque_nm', 'motor_angle_rad',
@@ -85,7 +98,9 @@ class Recording:
         return int(np.searchsorted(self.time_s, time_s - 0.5 * self.dt_s))
 
 
-def build_plant(scenario: Scenario, params: PlantParams | None = None) -> HandPlant:
+def build_plant(scenario: Scenario, params: PlantParams | None = None, *,
+                obstacle_stiffness_nm_per_rad: float = OBSTACLE_STIFFNESS_NM_PER_RAD
+                ) -> HandPlant:
     """The default hand with the scenario's obstacles at the experiment's joint."""
     plant = HandPlant(params if params is not None else default_plant_params())
     index = plant.joint_names.index(JOINT)
@@ -96,7 +111,7 @@ def build_plant(scenario: Scenario, params: PlantParams | None = None) -> HandPl
     upper[index] = scenario.upper_obstacle_rad
     return plant.with_environment(
         lower_obstacle_rad=lower, upper_obstacle_rad=upper,
-        stiffness_nm_per_rad=OBSTACLE_STIFFNESS_NM_PER_RAD,
+        stiffness_nm_per_rad=obstacle_stiffness_nm_per_rad,
         damping_nm_s_per_rad=OBSTACLE_DAMPING_NM_S_PER_RAD)
 
 
@@ -106,6 +121,8 @@ def run_scenario(
     config_path: str | Path | None = None,
     plant_params: PlantParams | None = None,
     dt_s: float = 1e-3,
+    obstacle_stiffness_nm_per_rad: float = OBSTACLE_STIFFNESS_NM_PER_RAD,
+    controller_factory: Callable[[ControllerConfig], SteppedController] | None = None,
 ) -> Recording:
     """Run ``scenario`` offline and record every cycle.
 
@@ -115,12 +132,17 @@ def run_scenario(
             scenario's overrides apply on top.
         plant_params: Plant parameters (default: the hand_sim defaults).
         dt_s: Control period [s] (1 kHz by default).
+        obstacle_stiffness_nm_per_rad: K_e of the scenario's obstacles [N·m/rad].
+        controller_factory: Builds the controller from the loaded config (default:
+            :class:`ParallelController`); e.g. a baseline position controller.
     """
-    plant = build_plant(scenario, plant_params)
+    plant = build_plant(scenario, plant_params,
+                        obstacle_stiffness_nm_per_rad=obstacle_stiffness_nm_per_rad)
     names = plant.joint_names
     index = names.index(JOINT)
     config = load_controller_config(config_path, names, overrides=scenario.controller_overrides)
-    controller = ParallelController(config)
+    controller: SteppedController = (ParallelController(config) if controller_factory is None
+                                     else controller_factory(config))
     start = np.zeros(len(names))
     start[index] = scenario.start_angle_rad
     state = plant.initial_state(start)
