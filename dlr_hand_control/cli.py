@@ -24,6 +24,7 @@ SUBCOMMAND_MODULES: tuple[str, ...] = (
     'dlr_hand_control.cli_glove',
     'dlr_hand_control.cli_bag',
     'dlr_hand_control.cli_bringup',
+    'dlr_hand_control.cli_sweep',
 )
 
 
