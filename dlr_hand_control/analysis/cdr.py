@@ -226,6 +226,14 @@ def _doubles(rows: np.ndarray, field: tuple[int, int], width: int) -> np.ndarray
     return raw.view('<f8').reshape(rows.shape[0], count)
 
 
+def _in_order(key: np.ndarray, columns: Sequence[np.ndarray]) -> list[np.ndarray]:
+    """``columns`` reordered by ``key`` (stable); untouched when already in order."""
+    if key.size < 2 or bool(np.all(key[1:] >= key[:-1])):
+        return list(columns)
+    order = np.argsort(key, kind='stable')
+    return [c[order] for c in columns]
+
+
 class _LayoutCache(Generic[_L]):
     """Layouts seen so far with their reference bytes and check masks (few per topic)."""
 
@@ -336,10 +344,9 @@ class JointStateDecoder:
     def groups(self) -> list[JointStateGroup]:
         """The decoded messages, one group per distinct name tuple, in stamp order."""
         out = []
-        for names, (stamp, log, pos, vel, eff) in self._builder.concatenated().items():
-            order = np.argsort(stamp, kind='stable')
-            out.append(JointStateGroup(names, stamp[order], log[order], pos[order],
-                                       vel[order], eff[order]))
+        for names, columns in self._builder.concatenated().items():
+            stamp, log, pos, vel, eff = _in_order(columns[0], columns)
+            out.append(JointStateGroup(names, stamp, log, pos, vel, eff))
         return out
 
 
@@ -397,10 +404,8 @@ class TrajectoryDecoder:
         """The decoded messages, one group per distinct joint-name tuple, in stamp order."""
         out = []
         for names, cols in self._builder.concatenated().items():
-            stamp, log, pos, vel, acc, eff, tfs = cols
-            order = np.argsort(log, kind='stable')
-            out.append(TrajectoryGroup(names, stamp[order], log[order], pos[order], vel[order],
-                                       acc[order], eff[order], tfs[order]))
+            stamp, log, pos, vel, acc, eff, tfs = _in_order(cols[1], cols)
+            out.append(TrajectoryGroup(names, stamp, log, pos, vel, acc, eff, tfs))
         return out
 
 

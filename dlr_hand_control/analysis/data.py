@@ -116,6 +116,19 @@ class HandData:
         return sum(self.counts.values())
 
 
+def _joined(pieces: Sequence[tuple[np.ndarray, ...]]) -> list[np.ndarray]:
+    """Columns of several groups joined and ordered by their first column (time)."""
+    if len(pieces) == 1:
+        columns = list(pieces[0])
+    else:
+        columns = [np.concatenate(c) for c in zip(*pieces, strict=True)]
+    t = columns[0]
+    if t.size > 1 and not bool(np.all(t[1:] >= t[:-1])):
+        order = np.argsort(t, kind='stable')
+        columns = [c[order] for c in columns]
+    return columns
+
+
 def _merge_joint_groups(groups: Sequence[JointStateGroup],
                         wanted: Collection[str] | None) -> dict[str, JointTrack]:
     parts: dict[str, list[tuple[np.ndarray, ...]]] = {}
@@ -126,12 +139,7 @@ def _merge_joint_groups(groups: Sequence[JointStateGroup],
             parts.setdefault(name, []).append((group.stamp_ns, group.position[:, column],
                                                group.velocity[:, column],
                                                group.effort[:, column]))
-    tracks = {}
-    for name, pieces in parts.items():
-        t, pos, vel, eff = (np.concatenate(c) for c in zip(*pieces, strict=True))
-        order = np.argsort(t, kind='stable')
-        tracks[name] = JointTrack(t[order], pos[order], vel[order], eff[order])
-    return tracks
+    return {name: JointTrack(*_joined(pieces)) for name, pieces in parts.items()}
 
 
 def _merge_controller(groups: Sequence[JointStateGroup], wanted: Collection[str] | None,
@@ -151,12 +159,7 @@ def _merge_controller(groups: Sequence[JointStateGroup], wanted: Collection[str]
                 group.stamp_ns, rows.mode[:, column], rows.theta_d_rad[:, column],
                 rows.theta_dot_d_rad_s[:, column], rows.tau_d_nm[:, column],
                 rows.s[:, column], rows.u_a[:, column]))
-    tracks = {}
-    for joint, pieces in parts.items():
-        columns = [np.concatenate(c) for c in zip(*pieces, strict=True)]
-        order = np.argsort(columns[0], kind='stable')
-        tracks[joint] = ControllerTrack(*(c[order] for c in columns))
-    return tracks
+    return {joint: ControllerTrack(*_joined(pieces)) for joint, pieces in parts.items()}
 
 
 def _merge_reference(groups: Sequence[TrajectoryGroup], wanted: Collection[str] | None,
@@ -171,12 +174,7 @@ def _merge_reference(groups: Sequence[TrajectoryGroup], wanted: Collection[str] 
                 t, group.positions[:, column], group.velocities[:, column],
                 group.accelerations[:, column], group.effort[:, column],
                 group.time_from_start_ns))
-    tracks = {}
-    for joint, pieces in parts.items():
-        columns = [np.concatenate(c) for c in zip(*pieces, strict=True)]
-        order = np.argsort(columns[0], kind='stable')
-        tracks[joint] = ReferenceTrack(*(c[order] for c in columns))
-    return tracks
+    return {joint: ReferenceTrack(*_joined(pieces)) for joint, pieces in parts.items()}
 
 
 def _log_to_stamp(groups: Sequence[JointStateGroup]) -> Callable[[np.ndarray], np.ndarray]:

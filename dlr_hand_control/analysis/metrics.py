@@ -83,6 +83,8 @@ def hold(t_query: np.ndarray, t: np.ndarray, values: np.ndarray) -> np.ndarray:
     """
     if not t.size:
         return np.full(t_query.shape, np.nan)
+    if t_query is t or (t_query.shape == t.shape and np.array_equal(t_query, t)):
+        return values.astype(np.float64, copy=False)
     index = np.searchsorted(t, t_query, side='right') - 1
     out = values[np.clip(index, 0, None)].astype(np.float64)
     out[index < 0] = np.nan

@@ -32,10 +32,18 @@ def _pyplot():  # type: ignore[no-untyped-def]
     return plt
 
 
-def _thin(*arrays: np.ndarray) -> list[np.ndarray]:
-    size = arrays[0].size
-    step = max(1, -(-size // MAX_POINTS))
-    return [a[::step] for a in arrays]
+def _thin(x: np.ndarray, y: np.ndarray) -> list[np.ndarray]:
+    """At most about ``MAX_POINTS`` points: per bucket of samples its first x with the
+    bucket's min and max y (an envelope, so spikes and chattering stay visible)."""
+    size = x.size
+    if size <= MAX_POINTS:
+        return [x, y]
+    bucket = -(-size // (MAX_POINTS // 2))
+    count = size // bucket
+    xs = x[:count * bucket:bucket]
+    block = y[:count * bucket].reshape(count, bucket)
+    low, high = np.nanmin(block, axis=1), np.nanmax(block, axis=1)
+    return [np.repeat(xs, 2), np.column_stack([low, high]).reshape(-1)]
 
 
 def pick_joint(data: HandData, joint: str | None = None) -> str | None:
@@ -90,8 +98,8 @@ def write_plots(data: HandData, out_dir: Path | str, *, joint: str | None = None
 
         if theta_deg is not None and motor_deg is not None:
             fig, ax = plt.subplots(figsize=(6, 5))
-            x, y = _thin(motor_deg, theta_deg)
-            ax.plot(x, y, lw=0.8)
+            step = max(1, -(-motor_deg.size // MAX_POINTS))
+            ax.plot(motor_deg[::step], theta_deg[::step], lw=0.8)
             ax.set_xlabel('motor angle (Hall, as joint angle) [deg]')
             ax.set_ylabel('joint angle (PSD) [deg]')
             ax.set_title(f'(a) hysteresis, {name}')
