@@ -6,8 +6,9 @@ unless ``--rate``), prints the metrics and the targets of the controller issue, 
 rosbag2/MCAP bag of the run with the ROS suite's topics. Exit code 0 when every target is met,
 1 when one is missed, 2 for usage or configuration errors.
 
-Without ``--offline`` the experiment runs over ROS; that path lives in the module named by
-:data:`ROS_RUNNER` (provided with the node suite) and is used when it is installed.
+Without ``--offline`` the experiment runs over ROS (:data:`ROS_RUNNER`): hand_sim and a
+joint_controller as processes, lockstep by default (``--realtime`` for the wall-clock loop),
+with the same metrics, report and targets.
 """
 
 from __future__ import annotations
@@ -56,6 +57,12 @@ def register(subparsers: Any) -> None:
                         help='fig7b: switch the dynamic reference off')
     parser.add_argument('--no-observer', action='store_true',
                         help='fig7d: position control only (no parallel observer)')
+    parser.add_argument('--realtime', action='store_true',
+                        help='over ROS: hand_sim in realtime mode (wall-clock loop) instead of '
+                             'lockstep (deterministic, simulation time)')
+    parser.add_argument('--log-dir', type=Path, default=None, metavar='DIR',
+                        help="over ROS: keep the nodes' output in DIR (default: a new "
+                             'temporary directory)')
     parser.set_defaults(func=run)
 
 
@@ -63,9 +70,7 @@ def run(args: argparse.Namespace) -> int:
     """Run, print, return the exit code."""
     if not args.offline:
         return _run_over_ros(args)
-    if not (math.isfinite(args.rate) and 10.0 <= args.rate <= 100_000.0):
-        print(f'dlr-hand experiment: --rate must be within 10..100000 Hz, got {args.rate}',
-              file=sys.stderr)
+    if not valid_rate(args.rate):
         return 2
     started = time.perf_counter()
     try:
@@ -76,19 +81,42 @@ def run(args: argparse.Namespace) -> int:
         print(f'dlr-hand experiment: {err}', file=sys.stderr)
         return 2
     elapsed = time.perf_counter() - started
-    print(f'{result.name} (offline, {args.rate:g} Hz): {result.description}')
-    print(f'  simulated {recording.time_s[-1] + recording.dt_s:.2f} s in {elapsed:.1f} s')
+    return print_result(
+        result, recording, heading=f'{result.name} (offline, {args.rate:g} Hz): '
+                                   f'{result.description}',
+        lines=[f'simulated {recording.time_s[-1] + recording.dt_s:.2f} s in {elapsed:.1f} s'],
+        payload=result.as_json(), bag=args.bag, json_line=args.json)
+
+
+def valid_rate(rate_hz: float) -> bool:
+    """Whether ``--rate`` is usable; prints the reason when not."""
+    if math.isfinite(rate_hz) and 10.0 <= rate_hz <= 100_000.0:
+        return True
+    print(f'dlr-hand experiment: --rate must be within 10..100000 Hz, got {rate_hz}',
+          file=sys.stderr)
+    return False
+
+
+def print_result(result: ExperimentResult, recording: Any, *, heading: str, lines: list[str],
+                 payload: dict[str, Any], bag: Path | None, json_line: bool) -> int:
+    """The report of a run (offline or over ROS): metrics, targets, verdict, JSON line.
+
+    Writes ``recording`` as a bag into ``bag`` when given. Returns the exit code: 0 when
+    every target is met, 1 when one is missed, 2 when the bag cannot be written.
+    """
+    print(heading)
+    for line in lines:
+        print(f'  {line}')
     for line in _metric_lines(result):
         print(f'  {line}')
     for target in result.targets:
         print(f'  target: {target.describe()}')
-    payload = result.as_json()
-    if args.bag is not None:
-        code = _write_bag(recording, args.bag, payload)
+    if bag is not None:
+        code = _write_bag(recording, bag, payload)
         if code:
             return code
     print(f'  {"all targets met" if result.passed else "TARGETS MISSED"}')
-    if args.json:
+    if json_line:
         print(json.dumps(payload))
     return 0 if result.passed else 1
 

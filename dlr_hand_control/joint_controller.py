@@ -1,15 +1,22 @@
 """``joint_controller``: the parallel torque/position controller for a set of joints, as a node.
 
-Thin wrapper around :class:`~dlr_hand_control.control.controller.ParallelController`: it reads
-parameters, pairs ``/hand/joint_states`` with ``/hand/motor_states`` of the same stamp, runs
-one control step per pair, and publishes ``/hand/motor_current_command`` and
-``/hand/controller/state``. See docs/interfaces.md.
+Thin wrapper around :class:`~dlr_hand_control.control.controller.ParallelController`. One
+control cycle per hand state: when ``/hand/joint_states`` and ``/hand/motor_states`` of the
+same stamp have arrived, it starts the references that are due, samples the quintic reference,
+steps the controller and publishes ``/hand/motor_current_command`` (stamped with the state it
+answers, which is what hand_sim's lockstep waits for) and ``/hand/controller/state``.
+
+The per-cycle path avoids rclpy's message conversions: the two state topics are subscribed raw
+and read with :class:`~dlr_hand_control.joint_state_cdr.JointStateDecoder`, and both outputs
+are preallocated serialized messages rewritten in place. References are scheduled by their
+``header.stamp`` (:mod:`dlr_hand_control.reference_schedule`). See docs/interfaces.md.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import signal
 import sys
 import time
 from collections import Counter
@@ -17,35 +24,45 @@ from enum import IntEnum
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import rclpy
 from rcl_interfaces.msg import (
     FloatingPointRange,
     ParameterDescriptor,
     SetParametersResult,
 )
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from dlr_hand_control.control.config import config_from_parameters
 from dlr_hand_control.control.controller import ControllerInput, ParallelController
-from dlr_hand_control.control.reference import (
-    QuinticTrajectory,
-    evaluate,
-    rest_to_rest_duration_s,
-    retarget,
-)
+from dlr_hand_control.control.reference import QuinticTrajectory, evaluate, retarget
 from dlr_hand_control.control.specs import PARAM_SPECS
-from dlr_hand_control.controller_state import pack_state, state_names
+from dlr_hand_control.controller_state import FIELDS, state_names
 from dlr_hand_control.errors import ConfigError
 from dlr_hand_control.joint_io import (
     NameIndex,
-    ReferenceUpdate,
     Rejected,
     Rejection,
     gather_state,
     joint_limits_rad,
     parse_reference,
+)
+from dlr_hand_control.joint_state_cdr import (
+    CdrError,
+    DecodedJointState,
+    JointStateDecoder,
+    JointStateWriter,
+)
+from dlr_hand_control.reference_schedule import (
+    ReferenceSchedule,
+    ScheduledTarget,
+    feasible_duration_s,
+    remaining_duration_s,
 )
 from dlr_hand_control.ros_common import (
     CONTROL_SUB_QOS,
@@ -57,9 +74,8 @@ from dlr_hand_control.ros_common import (
     DiagnosticsPublisher,
     RateCounter,
     diagnostic_status,
-    ns_to_stamp,
-    run_node,
     stamp_to_ns,
+    steady_clock,
     strip_ros_args,
 )
 from dlr_hand_sim.plant.joints import JOINT_NAMES
@@ -71,9 +87,13 @@ if TYPE_CHECKING:
 
     from dlr_hand_control.control.controller import ControllerState, ControllerStatus
 
-NODE_KEYS = ('joints', 'state_timeout', 'stop_ramp_time', 'nominal_period')
+NS_PER_S = 1_000_000_000
+#: The node's own parameters (not controller settings).
+NODE_KEYS = ('joints', 'state_timeout', 'stop_ramp_time', 'nominal_period',
+             'enforce_reference_bounds')
 #: Parameters every rclpy node has; they are not controller settings.
 ROS_BUILTIN_KEYS = ('use_sim_time', 'start_type_description_service')
+_FIXED_KEYS = ('joints', 'nominal_period')
 
 
 class Activity(IntEnum):
@@ -95,66 +115,77 @@ class JointControllerNode(Node):
         if not self._joints or len(set(self._joints)) != len(self._joints):
             msg = f'parameter joints must name distinct hand joints, got {self._joints!r}'
             raise ConfigError(msg)
-        self._state_timeout_s = float(self._param('state_timeout'))
-        self._stop_ramp_s = float(self._param('stop_ramp_time'))
-        self._period_s = float(self._param('nominal_period'))
+        self._state_timeout_ns = _positive_ns('state_timeout', self._param('state_timeout'))
+        self._stop_ramp_ns = _positive_ns('stop_ramp_time', self._param('stop_ramp_time'))
+        self._period_ns = _positive_ns('nominal_period', self._param('nominal_period'))
+        self._period_s = self._period_ns / NS_PER_S
+        self._enforce_bounds = bool(self._param('enforce_reference_bounds'))
         controller_config = config_from_parameters(self._controller_parameters(),
                                                    self._joints)
         self._controller = ParallelController(controller_config)
         self._index = NameIndex(self._joints)
         self._limits = joint_limits_rad(self._joints)
-        self._max_velocity = float(self._param('reference_bounds.velocity_rad_s'))
-        self._max_acceleration = float(self._param('reference_bounds.acceleration_rad_s2'))
-        self._max_jerk = float(self._param('reference_bounds.jerk_rad_s3'))
+        self._read_reference_bounds()
+        count = len(self._joints)
         self._state: ControllerState | None = None
         self._trajectory: QuinticTrajectory | None = None
         self._status: ControllerStatus | None = None
         self._last_stamp_ns: int | None = None
-        self._last_state_wall_s = 0.0
-        self._joint_sample: tuple[int, Any] | None = None
-        self._motor_sample: tuple[int, Any] | None = None
+        self._epoch_ns: int | None = None  # stamp of the first state: controller time 0
+        self._last_state_wall_s = -math.inf
+        self._restart_pending = False
+        self._joint_sample: DecodedJointState | None = None
+        self._motor_sample: DecodedJointState | None = None
+        self._decoder = JointStateDecoder()
+        self._schedule = ReferenceSchedule()
         self._activity = Activity.ENABLED
         self._stop_started_ns = 0
-        self._stop_from_a = np.zeros(len(self._joints))
-        self._command_a = np.zeros(len(self._joints))
+        self._stop_from_a = np.zeros(count)
+        self._command_a = np.zeros(count)
         self._rejected: Counter[str] = Counter()
+        self._counts: Counter[str] = Counter()
         self._cycles = RateCounter()
-        self._late_cycles = 0
-        self._gaps = 0
 
-        self._command_msg = JointState()
-        self._command_msg.name = list(self._joints)
+        self._command_out = JointStateWriter(self._joints, effort=count)
+        self._state_out = JointStateWriter(state_names(self._joints),
+                                           position=len(FIELDS) * count)
+        # Joint-major (joint, field) view of the state message's values.
+        self._state_fields = self._state_out.position.reshape(count, len(FIELDS))
         self._command_pub = self.create_publisher(
             JointState, '/hand/motor_current_command', STATE_QOS)
-        self._state_msg = JointState()
-        self._state_msg.name = state_names(self._joints)
         self._state_pub = self.create_publisher(JointState, '/hand/controller/state', STATE_QOS)
         self.create_subscription(JointState, '/hand/joint_states', self._on_joint_states,
-                                 CONTROL_SUB_QOS)
+                                 CONTROL_SUB_QOS, raw=True)
         self.create_subscription(JointState, '/hand/motor_states', self._on_motor_states,
-                                 CONTROL_SUB_QOS)
+                                 CONTROL_SUB_QOS, raw=True)
         self.create_subscription(JointTrajectory, '/hand/reference', self._on_reference,
                                  REFERENCE_QOS)
         self.create_service(SetBool, '~/enable', self._on_enable)
         self.create_service(Trigger, '~/stop', self._on_stop)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._diagnostics = DiagnosticsPublisher(self, self._collect_diagnostics)
-        self.create_timer(0.5, self._roll_rates)
+        # Wall-clock timers: diagnostics keep coming while simulation time stands still.
+        steady = steady_clock()
+        self._diagnostics = DiagnosticsPublisher(self, self._collect_diagnostics, clock=steady)
+        self.create_timer(0.5, self._roll_rates, clock=steady)
+        joint = controller_config.joints[0]
         self.get_logger().info(
-            f'controlling {len(self._joints)} joints ({", ".join(self._joints)}); '
-            f'K_d={controller_config.joints[0].impedance.k_d_nm_per_rad:g} N·m/rad, '
-            f'tau_th={controller_config.joints[0].observer.torque_threshold_nm * 1e3:g} N·mm, '
-            f'current limit {controller_config.joints[0].current_limit_a:g} A')
+            f'controlling {count} joints ({", ".join(self._joints)}); '
+            f'K_d={joint.impedance.k_d_nm_per_rad:g} N·m/rad, '
+            f'tau_th={joint.observer.torque_threshold_nm * 1e3:g} N·mm, '
+            f'current limit {joint.current_limit_a:g} A, '
+            f'reference bounds {"enforced" if self._enforce_bounds else "not enforced"}')
 
     # --- parameters -----------------------------------------------------------------------
 
     def _declare_parameters(self) -> None:
         node_defaults: tuple[tuple[str, Any, str], ...] = (
             ('joints', list(JOINT_NAMES), 'joints this controller drives'),
-            ('state_timeout', 0.05, 's without a state before the controller stops '
-             'commanding and re-initialises from the next state'),
+            ('state_timeout', 0.05, 's: a jump of the hand state stamps by more than this (or '
+             'backwards) is a gap; the controller re-initialises from the next state'),
             ('stop_ramp_time', 0.1, 's over which ~/stop ramps the current to zero'),
             ('nominal_period', 0.001, 's, the control period assumed for the first cycle'),
+            ('enforce_reference_bounds', True, 'stretch reference segments that would exceed '
+             'reference_bounds.* (speed, acceleration, jerk of the SMC design)'),
         )
         for name, default, description in node_defaults:
             if not self.has_parameter(name):
@@ -176,6 +207,11 @@ class JointControllerNode(Node):
     def _param(self, name: str) -> Any:
         return self.get_parameter(name).value
 
+    def _read_reference_bounds(self) -> None:
+        self._max_velocity = float(self._param('reference_bounds.velocity_rad_s'))
+        self._max_acceleration = float(self._param('reference_bounds.acceleration_rad_s2'))
+        self._max_jerk = float(self._param('reference_bounds.jerk_rad_s3'))
+
     def _controller_parameters(self, changes: Sequence[Parameter] = ()) -> dict[str, object]:
         flat: dict[str, object] = {}
         for name, parameter in self._parameters.items():
@@ -188,40 +224,76 @@ class JointControllerNode(Node):
 
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Validate a runtime change with the full design checks; apply it bumplessly."""
-        if any(p.name in ('joints', 'nominal_period') for p in parameters):
-            return SetParametersResult(successful=False,
-                                       reason='joints and nominal_period are fixed at start')
-        controller_changes = [p for p in parameters
-                              if p.name not in NODE_KEYS and p.name not in ROS_BUILTIN_KEYS]
-        if not controller_changes:
-            return SetParametersResult(successful=True)
+        fixed = [p.name for p in parameters if p.name in _FIXED_KEYS]
+        if fixed:
+            return self._rejected_change(f'{", ".join(fixed)} cannot change at runtime')
+        node_values: dict[str, Any] = {}
         try:
-            config = config_from_parameters(self._controller_parameters(controller_changes),
-                                            self._joints)
+            for parameter in parameters:
+                if parameter.name in ('state_timeout', 'stop_ramp_time'):
+                    node_values[parameter.name] = _positive_ns(parameter.name, parameter.value)
+                elif parameter.name == 'enforce_reference_bounds':
+                    if not isinstance(parameter.value, bool):
+                        msg = 'parameter enforce_reference_bounds must be a bool'
+                        raise ConfigError(msg)
+                    node_values[parameter.name] = parameter.value
+            controller_changes = [p for p in parameters
+                                  if p.name not in NODE_KEYS and p.name not in ROS_BUILTIN_KEYS]
+            config = (config_from_parameters(self._controller_parameters(controller_changes),
+                                             self._joints) if controller_changes else None)
         except (ConfigError, ValueError) as err:
-            self.get_logger().warning(f'rejected parameter change: {err}')
-            return SetParametersResult(successful=False, reason=str(err))
-        if self._state is not None:
-            self._controller, self._state = self._controller.with_config(config, self._state)
-        else:
-            self._controller = ParallelController(config)
-        names = ', '.join(f'{p.name}={p.value}' for p in controller_changes)
-        self.get_logger().info(f'applied {names} (bumpless)')
+            return self._rejected_change(str(err))
+        self._state_timeout_ns = node_values.get('state_timeout', self._state_timeout_ns)
+        self._stop_ramp_ns = node_values.get('stop_ramp_time', self._stop_ramp_ns)
+        self._enforce_bounds = node_values.get('enforce_reference_bounds',
+                                               self._enforce_bounds)
+        if config is not None:
+            if self._state is not None:
+                self._controller, self._state = self._controller.with_config(config,
+                                                                             self._state)
+            else:
+                self._controller = ParallelController(config)
+            bounds = config.joints[0].reference_bounds
+            self._max_velocity = bounds.velocity_rad_s
+            self._max_acceleration = bounds.acceleration_rad_s2
+            self._max_jerk = bounds.jerk_rad_s3
+        names = ', '.join(f'{p.name}={p.value}' for p in parameters)
+        self.get_logger().info(f'applied {names}' + (' (bumpless)' if config else ''))
         return SetParametersResult(successful=True)
+
+    def _rejected_change(self, reason: str) -> SetParametersResult:
+        self._counts['rejected_parameter_changes'] += 1
+        self.get_logger().warning(f'rejected parameter change: {reason}')
+        return SetParametersResult(successful=False, reason=reason)
 
     # --- inputs -----------------------------------------------------------------------------
 
-    def _on_joint_states(self, msg: JointState) -> None:
-        self._joint_sample = (stamp_to_ns(msg.header.stamp), msg)
-        self._try_cycle()
+    def _on_joint_states(self, blob: bytes) -> None:
+        sample = self._decode(blob)
+        if sample is not None:
+            self._joint_sample = sample
+            self._try_cycle()
 
-    def _on_motor_states(self, msg: JointState) -> None:
-        self._motor_sample = (stamp_to_ns(msg.header.stamp), msg)
-        self._try_cycle()
+    def _on_motor_states(self, blob: bytes) -> None:
+        sample = self._decode(blob)
+        if sample is not None:
+            self._motor_sample = sample
+            self._try_cycle()
+
+    def _decode(self, blob: bytes) -> DecodedJointState | None:
+        try:
+            return self._decoder.decode(blob)
+        except CdrError as err:
+            self._reject(Rejected(Rejection.MALFORMED, str(err)))
+            return None
 
     def _on_reference(self, msg: JointTrajectory) -> None:
         if not msg.points:
             self._reject(Rejected(Rejection.EMPTY, 'trajectory without points'))
+            return
+        if self._activity is not Activity.ENABLED:
+            self._reject(Rejected(Rejection.DISABLED, f'controller {self._activity.name.lower()}'
+                                                      ': reference ignored'))
             return
         point = msg.points[-1]
         duration_s = point.time_from_start.sec + point.time_from_start.nanosec * 1e-9
@@ -233,27 +305,10 @@ class JointControllerNode(Node):
         if isinstance(update, Rejected):
             self._reject(update)
             return
-        self._apply_reference(update)
-
-    def _apply_reference(self, update: ReferenceUpdate) -> None:
-        if self._trajectory is None or self._last_stamp_ns is None:
-            self._reject(Rejected(Rejection.TIME,
-                                  'reference before the first hand state: ignored'))
-            return
-        now_s = self._last_stamp_ns * 1e-9
-        present = evaluate(self._trajectory, now_s)
-        # Never faster than the reference bounds the controller was designed for.
-        feasible_s = rest_to_rest_duration_s(
-            np.abs(update.position_rad - present.position_rad),
-            max_velocity_rad_s=self._max_velocity,
-            max_acceleration_rad_s2=self._max_acceleration,
-            max_jerk_rad_s3=self._max_jerk)
-        duration = np.maximum(update.duration_s, feasible_s)
-        target = present._replace(
-            position_rad=update.position_rad, velocity_rad_s=update.velocity_rad_s,
-            acceleration_rad_s2=update.acceleration_rad_s2, effort_nm=update.effort_nm)
-        self._trajectory = retarget(self._trajectory, now_s, target, duration,
-                                    mask=update.mask)
+        rejected = self._schedule.add(stamp_to_ns(msg.header.stamp), update,
+                                      self._last_stamp_ns)
+        if rejected is not None:
+            self._reject(rejected)
 
     def _reject(self, rejected: Rejected) -> None:
         self._rejected[rejected.reason.value] += 1
@@ -264,113 +319,170 @@ class JointControllerNode(Node):
 
     def _try_cycle(self) -> None:
         joint, motor = self._joint_sample, self._motor_sample
-        if joint is None or motor is None or joint[0] != motor[0]:
+        if joint is None or motor is None or joint.stamp_ns != motor.stamp_ns:
             return
         self._joint_sample = self._motor_sample = None
-        measurement = self._measurement(joint[1], motor[1])
-        if measurement is None:
+        if joint.stamp_ns == self._last_stamp_ns:
+            # The same state again (lockstep re-publishes when no answer arrived): answer again.
+            self._counts['repeated_states'] += 1
+            self._publish(joint.stamp_ns)
             return
-        self._cycle(joint[0], measurement)
+        measurement = self._measurement(joint, motor)
+        if measurement is not None:
+            self._cycle(joint.stamp_ns, measurement)
 
-    def _measurement(self, joint_msg: JointState, motor_msg: JointState
+    def _measurement(self, joint: DecodedJointState, motor: DecodedJointState
                      ) -> ControllerInput | None:
-        joint = gather_state(self._index, joint_msg.name, joint_msg.position,
-                             joint_msg.velocity, joint_msg.effort)
-        motor = gather_state(self._index, motor_msg.name, motor_msg.position,
-                             motor_msg.velocity, motor_msg.effort)
-        for sample in (joint, motor):
-            if isinstance(sample, Rejected):
-                self._reject(sample)
-                return None
-        assert not isinstance(joint, Rejected) and not isinstance(motor, Rejected)
-        return ControllerInput(motor.position, motor.velocity, joint.position, joint.velocity,
-                               joint.effort)
+        joint_fields = gather_state(self._index, joint.names, joint.position, joint.velocity,
+                                    joint.effort)
+        if isinstance(joint_fields, Rejected):
+            self._reject(joint_fields)
+            return None
+        motor_fields = gather_state(self._index, motor.names, motor.position, motor.velocity,
+                                    motor.effort)
+        if isinstance(motor_fields, Rejected):
+            self._reject(motor_fields)
+            return None
+        return ControllerInput(motor_fields.position, motor_fields.velocity,
+                               joint_fields.position, joint_fields.velocity,
+                               joint_fields.effort)
 
     def _cycle(self, stamp_ns: int, measurement: ControllerInput) -> None:
         previous_ns = self._last_stamp_ns
-        gap = (previous_ns is None or stamp_ns <= previous_ns
-               or (stamp_ns - previous_ns) * 1e-9 > self._state_timeout_s
-               or time.monotonic() - self._last_state_wall_s > self._state_timeout_s)
-        self._last_state_wall_s = time.monotonic()
         self._last_stamp_ns = stamp_ns
-        now_s = stamp_ns * 1e-9
-        if gap or self._state is None or self._trajectory is None:
-            if previous_ns is not None:
-                self._gaps += 1
-                self.get_logger().info('state stream resumed after a gap: re-initialising '
-                                       'from the measured state')
+        self._last_state_wall_s = time.monotonic()
+        now_s = self._time_s(stamp_ns)
+        gap = (previous_ns is None or stamp_ns < previous_ns
+               or stamp_ns - previous_ns > self._state_timeout_ns)
+        if gap or self._restart_pending or self._state is None or self._trajectory is None:
+            if previous_ns is not None and gap:
+                self._counts['state_gaps'] += 1
+                self.get_logger().info('hand state stamps jumped: re-initialising from the '
+                                       'measured state')
             self._restart(now_s, measurement)
             dt_s = self._period_s
         else:
-            dt_s = (stamp_ns - previous_ns) * 1e-9  # type: ignore[operator]
-            if dt_s > 1.5 * self._period_s:
-                self._late_cycles += 1
+            dt_ns = stamp_ns - previous_ns  # type: ignore[operator]
+            dt_s = dt_ns / NS_PER_S
+            if 2 * dt_ns > 3 * self._period_ns:
+                self._counts['late_cycles'] += 1
+        if self._schedule:
+            self._start_due_references(stamp_ns, now_s)
         assert self._state is not None and self._trajectory is not None
         reference = evaluate(self._trajectory, now_s)
         command, self._state, self._status = self._controller.step(
             self._state, measurement, reference, dt_s)
-        command = self._apply_activity(stamp_ns, command, now_s, measurement)
+        if self._activity is not Activity.ENABLED:
+            command = self._inactive_command(stamp_ns, command, now_s, measurement)
         self._command_a = command
         self._cycles.tick()
-        self._publish(stamp_ns, command)
+        self._fill_outputs(command)
+        self._publish(stamp_ns)
+
+    def _time_s(self, stamp_ns: int) -> float:
+        """Controller time [s]: since the first state, ``k·period`` exactly on the period grid.
+
+        Segment starts and ends are compared in floating point; counting time from the first
+        state the way ``experiments.runner`` does (``k * dt_s``) makes a lockstep run take the
+        same branch at every segment boundary as the offline run of the same scenario (and
+        keeps full precision with realtime stamps of about 1.8e9 s).
+        """
+        if self._epoch_ns is None:
+            self._epoch_ns = stamp_ns
+        ticks, rest = divmod(stamp_ns - self._epoch_ns, self._period_ns)
+        return ticks * self._period_s if rest == 0 else (stamp_ns - self._epoch_ns) / NS_PER_S
 
     def _restart(self, now_s: float, measurement: ControllerInput) -> None:
         """Take the measured state as the reference: no jump on start, re-enable or a gap."""
+        self._restart_pending = False
         self._state = self._controller.initial_state(measurement)
         self._trajectory = QuinticTrajectory.hold(measurement.joint_angle_rad, now_s)
 
-    def _apply_activity(self, stamp_ns: int, command: np.ndarray, now_s: float,
-                        measurement: ControllerInput) -> np.ndarray:
-        if self._activity is Activity.ENABLED:
-            return command
+    def _start_due_references(self, now_ns: int, now_s: float) -> None:
+        half_period_ns = self._period_ns // 2
+        for target in self._schedule.due(now_ns, half_period_ns):
+            duration_s, late = remaining_duration_s(target, now_ns, half_period_ns)
+            if late:
+                self._counts['late_references'] += 1
+            self._retarget(target, now_s, duration_s)
+
+    def _retarget(self, target: ScheduledTarget, now_s: float, duration_s: float) -> None:
+        assert self._trajectory is not None
+        update = target.update
+        present = evaluate(self._trajectory, now_s)
+        durations: Any = duration_s
+        if self._enforce_bounds:
+            durations = feasible_duration_s(
+                present, update, duration_s, max_velocity_rad_s=self._max_velocity,
+                max_acceleration_rad_s2=self._max_acceleration, max_jerk_rad_s3=self._max_jerk)
+            if np.any(durations > duration_s * (1.0 + 1e-9)):
+                self._counts['stretched_references'] += 1
+        goal = present._replace(
+            position_rad=update.position_rad, velocity_rad_s=update.velocity_rad_s,
+            acceleration_rad_s2=update.acceleration_rad_s2, effort_nm=update.effort_nm)
+        self._trajectory = retarget(self._trajectory, now_s, goal, durations, mask=update.mask)
+        self._counts['references_started'] += 1
+
+    def _inactive_command(self, stamp_ns: int, command: np.ndarray, now_s: float,
+                          measurement: ControllerInput) -> np.ndarray:
         if self._activity is Activity.STOPPING:
-            elapsed_s = (stamp_ns - self._stop_started_ns) * 1e-9
-            remaining = max(0.0, 1.0 - elapsed_s / self._stop_ramp_s)
+            remaining = 1.0 - (stamp_ns - self._stop_started_ns) / self._stop_ramp_ns
             if remaining > 0.0:
-                return self._stop_from_a * remaining
+                return self._stop_from_a * min(remaining, 1.0)
             self._activity = Activity.DISABLED
             self.get_logger().info('stopped: current ramped to zero, controller disabled')
         # Disabled: follow the measured state so that enabling starts without a jump.
         self._restart(now_s, measurement)
         return np.zeros_like(command)
 
-    def _publish(self, stamp_ns: int, command: np.ndarray) -> None:
-        msg = self._command_msg
-        msg.header.stamp = ns_to_stamp(stamp_ns)
-        msg.effort = command.tolist()
-        self._command_pub.publish(msg)
+    def _fill_outputs(self, command: np.ndarray) -> None:
+        """Write this cycle's command and controller state into the outgoing messages."""
+        self._command_out.effort[:] = command
         status = self._status
         if status is not None:
-            state_msg = self._state_msg
-            state_msg.header.stamp = msg.header.stamp
-            state_msg.position = pack_state(
-                status.mode, status.target_rad, status.target_velocity_rad_s,
-                status.desired_torque_nm, status.surface, command).tolist()
-            self._state_pub.publish(state_msg)
+            fields = self._state_fields  # columns in controller_state.FIELDS order
+            fields[:, 0] = status.mode
+            fields[:, 1] = status.target_rad
+            fields[:, 2] = status.target_velocity_rad_s
+            fields[:, 3] = status.desired_torque_nm
+            fields[:, 4] = status.surface
+            fields[:, 5] = command
+
+    def _publish(self, stamp_ns: int) -> None:
+        self._command_pub.publish(self._command_out.serialized(stamp_ns))
+        if self._status is not None:
+            self._state_pub.publish(self._state_out.serialized(stamp_ns))
 
     # --- services ---------------------------------------------------------------------------
 
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response
                    ) -> SetBool.Response:
         if request.data:
-            if self._activity is not Activity.ENABLED and self._last_stamp_ns is not None:
-                self._last_state_wall_s = 0.0  # forces a restart from the measured state
+            if self._activity is not Activity.ENABLED:
+                self._restart_pending = True
+                response.message = 'enabled: starting from the measured state'
+            else:
+                response.message = 'already enabled'
             self._activity = Activity.ENABLED
-            response.message = 'enabled: starting from the measured state'
         else:
+            dropped = self._schedule.clear()
             self._activity = Activity.DISABLED
-            response.message = 'disabled: commanding 0 A'
+            response.message = 'disabled: commanding 0 A' + (
+                f'; {dropped} waiting references dropped' if dropped else '')
         response.success = True
         self.get_logger().info(response.message)
         return response
 
     def _on_stop(self, request: Trigger.Request, response: Trigger.Response
                  ) -> Trigger.Response:
+        del request
         if self._activity is Activity.ENABLED:
+            self._schedule.clear()
             self._activity = Activity.STOPPING
             self._stop_started_ns = self._last_stamp_ns or 0
             self._stop_from_a = self._command_a.copy()
-            response.message = f'stopping: ramping the current to zero in {self._stop_ramp_s} s'
+            response.message = (f'stopping: ramping the current to zero in '
+                                f'{self._stop_ramp_ns / NS_PER_S:g} s')
         else:
             response.message = 'already stopped or disabled'
         response.success = True
@@ -379,21 +491,36 @@ class JointControllerNode(Node):
 
     # --- diagnostics ------------------------------------------------------------------------
 
+    def log_summary(self) -> None:
+        """One line at shutdown: cycles, late cycles, gaps, rejections."""
+        rejected = sum(self._rejected.values())
+        self.get_logger().info(
+            f'shutting down after {self._cycles.total} cycles '
+            f'({self._counts["late_cycles"]} late, {self._counts["state_gaps"]} state gaps, '
+            f'{self._counts["references_started"]} references started, {rejected} messages '
+            'rejected)')
+
     def _roll_rates(self) -> None:
         self._cycles.roll()
 
     def _collect_diagnostics(self) -> list[Any]:
-        stale = (self._last_stamp_ns is None
-                 or time.monotonic() - self._last_state_wall_s > self._state_timeout_s)
+        stale = time.monotonic() - self._last_state_wall_s > self._state_timeout_ns / NS_PER_S
         level = OK
         message = f'{self._activity.name.lower()}, {self._cycles.rate_hz:.0f} Hz'
         if stale:
             level, message = WARN, 'no hand state: not commanding'
+        cycles = self._cycles.total
+        late = self._counts['late_cycles']
         values: list[tuple[str, Any]] = [
-            ('rate_hz', self._cycles.rate_hz), ('cycles', self._cycles.total),
-            ('late_cycles', self._late_cycles), ('state_gaps', self._gaps),
+            ('rate_hz', self._cycles.rate_hz), ('cycles', cycles),
+            ('late_cycles', late), ('late_fraction', late / cycles if cycles else 0.0),
+            ('state_gaps', self._counts['state_gaps']),
             ('activity', self._activity.name.lower()),
+            ('pending_references', len(self._schedule)),
         ]
+        values.extend((key, self._counts[key]) for key in (
+            'references_started', 'late_references', 'stretched_references', 'repeated_states',
+            'rejected_parameter_changes'))
         values.extend((f'rejected_{reason}', count) for reason, count in
                       sorted(self._rejected.items()))
         status = self._status
@@ -410,12 +537,64 @@ class JointControllerNode(Node):
         return [diagnostic_status(f'{self.get_name()}: controller', level, message, values)]
 
 
+def _positive_ns(name: str, value: Any) -> int:
+    """A positive, finite number of seconds as integer nanoseconds; ConfigError otherwise."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not (
+            math.isfinite(value) and value > 0.0):
+        msg = f'parameter {name!r} must be a positive number of seconds, got {value!r}'
+        raise ConfigError(msg)
+    return round(float(value) * NS_PER_S)
+
+
 def _plain(value: Any) -> object:
     if isinstance(value, list | tuple) or type(value).__name__ == 'array':
         values = list(value)
         return tuple(float(v) for v in values) if len(values) == 2 and all(
             isinstance(v, int | float) and not isinstance(v, bool) for v in values) else values
     return value
+
+
+def _spin_until_signal(args: Sequence[str]) -> int:
+    """Run the node until SIGINT/SIGTERM; exit code (2: configuration error at start).
+
+    rclpy's own signal handlers are off: they shut the context down from the signal, and a
+    cycle still publishing at that moment then fails. Here the signal only sets a flag that
+    the spin loop checks between callbacks, so the node always ends between two cycles.
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop: list[int] = []
+    previous = {sig: signal.signal(sig, lambda signum, frame: stop.append(signum))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    node: JointControllerNode | None = None
+    code = 0
+    try:
+        node = JointControllerNode()
+        # The EventsExecutor costs about half the CPU per cycle of the SingleThreadedExecutor
+        # (measured: 550 vs 1090 µs per lockstep cycle for 12 joints); its spin() does not
+        # return to Python on rclpy 7.1, spin_once() does (see ros_common._spin_events).
+        executor = EventsExecutor()
+        executor.add_node(node)
+        context = node.context
+        spins = 0
+        while not stop:
+            executor.spin_once(timeout_sec=0.1)
+            spins += 1
+            if spins % 256 == 0 and not context.ok():  # ok() takes a lock: not every callback
+                break
+    except ExternalShutdownException:
+        pass
+    except ValueError as err:
+        # ConfigError/DesignError: one line naming the parameter and the rule.
+        print(f'[FATAL] {err}', file=sys.stderr)
+        code = 2
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if node is not None:
+            node.log_summary()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
 
 
 def main(args: Sequence[str] | None = None) -> int:
@@ -426,14 +605,16 @@ def main(args: Sequence[str] | None = None) -> int:
         description=('Parallel torque/position controller (sliding mode position control, '
                      'impedance torque control, parallel observer) for the joints in the '
                      '"joints" parameter. Subscribes /hand/joint_states, /hand/motor_states, '
-                     '/hand/reference; publishes /hand/motor_current_command and '
-                     '/hand/controller/state; services ~/enable, ~/stop.'),
+                     '/hand/reference (JointTrajectory; header.stamp = start time, 0 = now); '
+                     'publishes /hand/motor_current_command and /hand/controller/state; '
+                     'services ~/enable, ~/stop. See docs/interfaces.md.'),
         epilog=('ROS arguments: --ros-args --params-file config/joint_controller.yaml '
                 '-r __node:=index_controller -p "joints:=[index_abd,index_mcp,index_pip]"'),
     )
     parser.parse_args(strip_ros_args(argv[1:]))
-    return run_node(JointControllerNode, argv, events_executor=True)
+    return _spin_until_signal(argv)
 
 
 if __name__ == '__main__':
     sys.exit(main())
+

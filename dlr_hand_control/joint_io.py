@@ -37,6 +37,8 @@ class Rejection(StrEnum):
     OUT_OF_RANGE = 'out_of_range'
     MISSING = 'missing_joint'
     TIME = 'bad_time'
+    MALFORMED = 'malformed'          #: bytes that are not a JointState (raw subscriptions)
+    DISABLED = 'controller_disabled'  #: a reference while disabled or stopping (not queued)
 
 
 class Rejected(NamedTuple):
