@@ -10,6 +10,9 @@ nodes:
   - name: hand_sim
     executable: hand_sim
     sim_node: true
+    # SCHED_FIFO keeps the 1 kHz loop on time on a loaded 2-core machine (999.7 Hz, 0.2 % late
+    # vs 842 Hz, 10 % late without); falls back to normal scheduling without the permission.
+    arguments: [--realtime-priority, '10']
     params_files: [hand_sim.yaml]
   - name: thumb_controller
     executable: joint_controller

@@ -181,7 +181,14 @@ def run_node(
     previous_term = signal.getsignal(signal.SIGTERM)
     signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
     try:
-        node = make_node()
+        try:
+            node = make_node()
+        except ValueError as err:
+            # Configuration errors (our ConfigError subclasses ValueError) end the node at
+            # start with one line that names the parameter and the rule. A ValueError raised
+            # later, while spinning, is a bug and keeps its traceback.
+            print(f'[FATAL] {err}', file=sys.stderr)
+            return 2
         executor: Any
         if events_executor:
             from rclpy.experimental import EventsExecutor
@@ -192,14 +199,14 @@ def run_node(
         else:
             executor = SingleThreadedExecutor()
             executor.add_node(node)
-            executor.spin()
+            try:
+                executor.spin()
+            except Exception:
+                if node.context.ok():
+                    raise
+                # Ctrl-C shut the context down while a callback was publishing: a clean stop.
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as err:
-        # Configuration errors (our ConfigError subclasses ValueError) end the node at start
-        # with one line that names the parameter and the rule.
-        print(f'[FATAL] {err}', file=sys.stderr)
-        code = 2
     finally:
         signal.signal(signal.SIGTERM, previous_term)
         if node is not None:
@@ -224,7 +231,12 @@ def _spin_events(executor: Any, node: Node) -> None:
     stop: list[int] = []
     signal.signal(signal.SIGTERM, lambda signum, frame: stop.append(signum))
     while context.ok() and not stop:
-        executor.spin_once(timeout_sec=0.1)
+        try:
+            executor.spin_once(timeout_sec=0.1)
+        except Exception:
+            if context.ok():
+                raise
+            break  # Ctrl-C shut the context down while a callback was publishing
 
 
 def _raise_keyboard_interrupt(signum: int, frame: object) -> None:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import struct
 import sys
 import time
@@ -442,16 +443,15 @@ class HandSimNode(Node):
     def _log_timeout(self, indices: Any) -> None:
         timeout_ms = self._watchdog_timeout_ns() / 1e6
         what = 'no answer to the latest state' if self._lockstep else 'no command'
-        self._log_watchdog('timeout', self.get_logger().warning,
-                           f'watchdog: {what} for {timeout_ms:g} ms for '
+        self._log_watchdog('timeout', f'watchdog: {what} for {timeout_ms:g} ms for '
                            f'{", ".join(self._commands.names_of(indices))}: 0 A applied')
 
     def _log_recovered(self) -> None:
-        self._log_watchdog('back', self.get_logger().info, 'watchdog: commands are back for '
+        self._log_watchdog('back', 'watchdog: commands are back for '
                            f'{", ".join(self._commands.recovered)}')
         self._commands.recovered.clear()
 
-    def _log_watchdog(self, kind: str, log: Any, text: str) -> None:
+    def _log_watchdog(self, kind: str, text: str) -> None:
         """Watchdog events, at most about one line per second and kind when a controller flaps."""
         now_ns = time.monotonic_ns()
         last_ns, unlogged = self._watchdog_log.get(kind, (0, 0))
@@ -460,7 +460,11 @@ class HandSimNode(Node):
             return
         if unlogged:
             text += f' ({unlogged} more such events in the last second)'
-        log(text)
+        # One call site per severity: rclpy's logger refuses a severity change at a call site.
+        if kind == 'timeout':
+            self.get_logger().warning(text)
+        else:
+            self.get_logger().info(text)
         self._watchdog_log[kind] = (now_ns, 0)
 
     # ---------------------------------------------------------------------------- diagnostics
@@ -633,13 +637,31 @@ def build_arg_parser() -> argparse.ArgumentParser:
     parser.add_argument('--executor', choices=('events', 'single'), default='events',
                         help='rclpy executor: the experimental EventsExecutor (default, lower '
                              'overhead per callback) or the SingleThreadedExecutor')
+    parser.add_argument('--realtime-priority', type=int, default=0, metavar='N',
+                        help='run under SCHED_FIFO with priority N (1-99; needs root or '
+                             'CAP_SYS_NICE, else a warning): keeps the 1 kHz timer on time on a '
+                             'loaded machine. Default 0: normal scheduling')
     return parser
+
+
+def set_realtime_priority(priority: int) -> str:
+    """Switch this process to SCHED_FIFO ``priority`` (before threads start); what happened."""
+    if priority <= 0:
+        return ''
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(min(priority, 99)))
+    except (PermissionError, OSError, AttributeError) as err:
+        return f'hand_sim: cannot use SCHED_FIFO priority {priority} ({err}); normal scheduling'
+    return f'hand_sim: SCHED_FIFO priority {priority}'
 
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of the ``hand_sim`` executable."""
     argv = list(sys.argv if args is None else args)
     options = build_arg_parser().parse_args(strip_ros_args(argv)[1:])
+    note = set_realtime_priority(options.realtime_priority)
+    if note:
+        print(note, file=sys.stderr, flush=True)
     return run_node(HandSimNode, argv, events_executor=options.executor == 'events')
 
 

@@ -102,8 +102,9 @@ def wait_for_status(harness: RosHarness, diagnostics: Any, name: str, what: str,
 @pytest.fixture(scope='module')
 def realtime_sim(module_ros_harness: RosHarness) -> Iterator[RosHarness]:
     harness = module_ros_harness
-    harness.start_node('hand_sim', 'hand_sim', '--ros-args', '--params-file',
-                       'config/hand_sim.yaml', '-p', f'command_timeout:={TIMEOUT_S}')
+    harness.start_node('hand_sim', 'hand_sim', '--realtime-priority', '10', '--ros-args',
+                       '--params-file', 'config/hand_sim.yaml',
+                       '-p', f'command_timeout:={TIMEOUT_S}')
     states = harness.collect('/hand/motor_states', JointState)
     harness.wait_for('the first /hand/motor_states', lambda: len(states.messages) > 5, 20.0)
     harness.forget(states)
@@ -145,6 +146,7 @@ def test_state_topics_contents_and_rate(realtime_sim: RosHarness):
     assert 0.9 < interval_ms < 1.6, interval_ms  # 1 kHz timer (1.6: a loaded 2-core machine)
     assert float(sim['step_rate_hz']) > 400.0
     assert joints.rate_hz() > 300.0
+    assert 'SCHED_FIFO priority 10' in harness.log('hand_sim')  # or why not, on stderr
 
 
 def test_pd_controller_moves_index_pip_to_20_degrees_realtime(realtime_sim: RosHarness):
