@@ -350,10 +350,46 @@ def test_reset_returns_to_the_initial_state(realtime_sim: RosHarness):
         harness.spin(0.2)
         np.testing.assert_allclose(joints.messages[-1].position, 0.0, atol=1e-6)
         np.testing.assert_allclose(joints.messages[-1].velocity, 0.0, atol=1e-6)
+        # The reset pose is a runtime parameter.
+        pose = [0.0] * 12
+        pose[INDEX_PIP] = 0.3
+        [result] = harness.set_parameters('hand_sim', {'initial_positions': pose})
+        assert result.successful, result.reason
+        [result] = harness.set_parameters('hand_sim', {'initial_positions': [0.0]})
+        assert not result.successful and 'one angle per joint' in result.reason
+        harness.call(Trigger, '/hand_sim/reset', Trigger.Request())
+        joints.clear()
+        harness.spin(0.2)
+        assert joints.messages[-1].position[INDEX_PIP] == pytest.approx(0.3, abs=1e-6)
+        assert joints.messages[-1].position[12 + 1] == pytest.approx(0.3, abs=1e-6)  # index_dip
     finally:
         if publisher is not None:
             harness.node.destroy_publisher(publisher)
         harness.forget(joints)
+        harness.set_parameters('hand_sim', {'initial_positions': [0.0] * 12})
+        harness.call(Trigger, '/hand_sim/reset', Trigger.Request())
+
+
+def test_per_joint_overrides_from_the_command_line(ros_harness: RosHarness):
+    harness = ros_harness
+    pose = ['0.0'] * 12
+    pose[INDEX_PIP] = '1.0'
+    harness.start_node('hand_sim', 'hand_sim', '--ros-args', '--params-file',
+                       'config/hand_sim.yaml',
+                       '-p', 'plant.joints.index_pip.limits.upper_rad:=0.5',
+                       '-p', f'initial_positions:=[{",".join(pose)}]')
+    joints = harness.collect('/hand/joint_states', JointState)
+    harness.wait_for('a state', lambda: bool(joints.messages), 20.0)
+    assert joints.messages[-1].position[INDEX_PIP] == pytest.approx(0.5)  # clipped to the limit
+    from rcl_interfaces.srv import DescribeParameters
+
+    request = DescribeParameters.Request(names=['plant.joints.index_pip.limits.upper_rad',
+                                                'plant.motor.current_limit_a',
+                                                'plant.environment.upper_obstacle_rad'])
+    described = harness.call(DescribeParameters, '/hand_sim/describe_parameters', request)
+    limit, current, obstacle = described.descriptors
+    assert limit.read_only and current.read_only and not obstacle.read_only
+    assert '[A] range [0.001, 100]' in current.description
 
 
 # ------------------------------------------------------------------------------------ lockstep
