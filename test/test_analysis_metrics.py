@@ -222,8 +222,7 @@ def test_plots_are_labelled_pngs(synthetic_bag: tuple[Path, object], tmp_path: P
 def test_cli_analyze_json_and_errors(synthetic_bag: tuple[Path, object], tmp_path: Path,
                                      capsys: pytest.CaptureFixture[str]) -> None:
     bag, truth = synthetic_bag
-    assert cli.main(['analyze', str(bag), '--json', '--plots', str(tmp_path / 'p'),
-                     '--joints', 'index_pip']) == 0
+    assert cli.main(['analyze', str(bag), '--json', '--joints', 'index_pip']) == 0
     out = capsys.readouterr().out.strip().splitlines()
     assert out[1].startswith('joint')
     assert any(line.startswith('index_pip ') for line in out)
@@ -233,7 +232,7 @@ def test_cli_analyze_json_and_errors(synthetic_bag: tuple[Path, object], tmp_pat
     assert joint['mode_switch_count'] == 2
     assert joint['k_fit_nmm_per_rad'] == pytest.approx(truth.k_nmm_per_rad, rel=0.05)
     assert joint['steps'][0]['settling_time_s'] == pytest.approx(truth.settling_time_s)
-    assert len(document['plots']) == 5
+    assert document['plots'] == []
     assert cli.main(['analyze', str(tmp_path / 'missing')]) == 2
     assert 'does not exist' in capsys.readouterr().err
     with pytest.raises(BagMissingError):

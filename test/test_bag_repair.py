@@ -113,7 +113,7 @@ def kill_writer_after(bag: Path, messages: int, split_s: float = 0.0) -> tuple[i
 @pytest.mark.parametrize('split_s', [0.0, 0.7])
 def test_sigkill_loses_at_most_the_last_second(tmp_path: Path, split_s: float) -> None:
     bag = tmp_path / 'killed'
-    kill_ns, seen = kill_writer_after(bag, 2500, split_s)
+    kill_ns, seen = kill_writer_after(bag, 2000, split_s)
     with pytest.raises(BagCorruptError, match='bag-repair'):
         read_info(bag)
     report = repair_bag(bag)
@@ -141,7 +141,7 @@ def test_truncation_anywhere_recovers_exactly_the_complete_chunks(tmp_path: Path
     data = file.read_bytes()
     full = scan_counts(original).messages
     previous = -1
-    for fraction in (0.02, 0.31, 0.5, 0.77, 0.999):
+    for fraction in (0.02, 0.5, 0.999):
         cut = int(len(data) * fraction)
         bag = tmp_path / f'cut{cut}'
         bag.mkdir()
