@@ -18,6 +18,7 @@ if TYPE_CHECKING:
 
 # Subcommand modules, in the order `dlr-hand --help` lists them.
 SUBCOMMAND_MODULES: tuple[str, ...] = (
+    'dlr_hand_control.cli_demo',
     'dlr_hand_sim.cli_plant',
     'dlr_hand_control.cli_design',
     'dlr_hand_control.cli_experiment',

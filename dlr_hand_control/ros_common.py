@@ -8,7 +8,7 @@ QoS, chosen on purpose (see docs/interfaces.md):
 * ``STATE_QOS`` -- 1 kHz state and command streams (``/hand/joint_states``,
   ``/hand/motor_states``, ``/hand/motor_current_command``, ``/hand/controller/state``,
   ``/glove/joint_states``): RELIABLE so the recorder can prove zero loss on loopback, VOLATILE
-  (no late-joiner replay of stale states), KEEP_LAST 10. Control subscribers use depth 1 so they
+  (no late-joiner replay of stale states), KEEP_LAST 200. Control subscribers use depth 1 so they
   always act on the newest sample instead of draining a queue.
 * ``REFERENCE_QOS`` -- ``/hand/reference``: RELIABLE, KEEP_LAST 10, VOLATILE.
 * ``LATCHED_QOS`` -- slowly changing descriptions: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1.
@@ -39,7 +39,9 @@ STATE_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
     history=HistoryPolicy.KEEP_LAST,
-    depth=10,
+    # A reliable writer drops unacknowledged samples once its history is full, which a busy
+    # recorder sees as lost messages; 200 samples (0.2 s at 1 kHz) absorb its hiccups.
+    depth=200,
 )
 CONTROL_SUB_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
