@@ -12,8 +12,8 @@ QoS, chosen on purpose (see docs/interfaces.md):
   always act on the newest sample instead of draining a queue.
 * ``REFERENCE_QOS`` -- ``/hand/reference``: RELIABLE, KEEP_LAST 10, VOLATILE.
 * ``LATCHED_QOS`` -- slowly changing descriptions: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1.
-* ``/diagnostics`` and ``/clock`` use the ROS defaults (RELIABLE, VOLATILE, depth 10) like
-  the rest of the ROS ecosystem.
+* ``/diagnostics`` and ``/clock`` use the ROS defaults (RELIABLE, VOLATILE) like the rest of
+  the ROS ecosystem, with depth 200 (``/clock`` runs at 1 kHz in lockstep).
 """
 
 from __future__ import annotations
@@ -61,7 +61,8 @@ LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,
 )
-DEFAULT_QOS = QoSProfile(depth=10)
+# /clock runs at 1 kHz in lockstep: the same history as the state streams (see STATE_QOS).
+DEFAULT_QOS = QoSProfile(depth=200)
 
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
