@@ -35,6 +35,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from dlr_hand_control.joint_state_cdr import CdrError, JointStateDecoder
 from dlr_hand_control.ros_common import (
     DEFAULT_QOS,
     OK,
@@ -74,6 +75,7 @@ if TYPE_CHECKING:
 
     from diagnostic_msgs.msg import DiagnosticStatus
 
+    from dlr_hand_control.joint_state_cdr import DecodedJointState
     from dlr_hand_sim.plant import Measurement
 
 NODE_NAME = 'hand_sim'
@@ -149,8 +151,11 @@ class HandSimNode(Node):
                            if self._lockstep else None)
         # Depth 10, not 1: several controllers publish on this topic, and with KEEP_LAST 1 one
         # controller's sample could replace another's before the executor takes it.
+        # Raw: decoding the CDR bytes ourselves (layout cached per sender) is several times
+        # cheaper than rclpy building a Python message for every command.
+        self._decoder = JointStateDecoder()
         self._command_sub = self.create_subscription(
-            JointState, COMMAND_TOPIC, self._on_command, STATE_QOS)
+            JointState, COMMAND_TOPIC, self._on_command, STATE_QOS, raw=True)
         self._reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._diagnostics = DiagnosticsPublisher(
@@ -306,13 +311,16 @@ class HandSimNode(Node):
         self._last_publish_wall_ns = time.monotonic_ns()
 
     # ------------------------------------------------------------------------------ callbacks
-    def _on_command(self, msg: JointState) -> None:
+    def _on_command(self, blob: bytes) -> None:
         now_ns = time.monotonic_ns()
-        stamp = msg.header.stamp
-        stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
         commands = self._commands
+        try:
+            msg = self._decoder.decode(blob)
+        except CdrError as err:
+            self._log_reject(commands.reject(RejectReason.MALFORMED), None, now_ns, str(err))
+            return
         result = commands.submit(
-            msg.name, msg.effort, stamp_ns, now_ns,
+            msg.names, msg.effort, msg.stamp_ns, now_ns,
             expected_stamp_ns=self._gate.state_stamp_ns if self._lockstep else None)
         if isinstance(result, RejectReason):
             self._log_reject(result, msg, now_ns)
@@ -414,18 +422,22 @@ class HandSimNode(Node):
             f'{self._plant.params.substeps} substeps; obstacles: '
             f'{", ".join(obstacles) if obstacles else "none"}')
 
-    def _log_reject(self, reason: RejectReason, msg: JointState, now_ns: int) -> None:
+    def _log_reject(self, reason: RejectReason, msg: DecodedJointState | None, now_ns: int,
+                    error: str = '') -> None:
         self._rejects_since_log += 1
         if now_ns - self._last_reject_log_ns < _REJECT_LOG_PERIOD_NS:
             return
-        names = list(msg.name)
-        if reason is RejectReason.UNKNOWN_JOINT:
+        names = list(msg.names) if msg is not None else []
+        if error:
+            detail = f': {error}'
+        elif msg is None:
+            detail = ''
+        elif reason is RejectReason.UNKNOWN_JOINT:
             detail = f': {[n for n in names if n not in self._config.joint_names]}'
         elif reason is RejectReason.LENGTH_MISMATCH:
             detail = f': {len(names)} names, {len(msg.effort)} efforts'
         elif reason in (RejectReason.STALE_STAMP, RejectReason.FUTURE_STAMP):
-            stamp = msg.header.stamp
-            detail = (f': stamp {stamp.sec}.{stamp.nanosec:09d}, latest state '
+            detail = (f': stamp {msg.stamp_ns / 1e9:.9f}, latest state '
                       f'{self._last_stamp_ns / 1e9:.9f}')
         else:
             detail = ''

@@ -75,6 +75,7 @@ class RejectReason(IntEnum):
     NON_FINITE = 4       #: NaN or ±Inf current
     STALE_STAMP = 5      #: older than this joint's last command, or (lockstep) than the state
     FUTURE_STAMP = 6     #: lockstep only: newer than the latest published state
+    MALFORMED = 7        #: bytes that do not decode as a JointState
 
     @property
     def label(self) -> str:
@@ -361,6 +362,10 @@ class CommandTable:
             self._earliest_rx_ns = min(self._earliest_rx_ns, now_ns)
         self.accepted += 1
         return indices
+
+    def reject(self, reason: RejectReason) -> RejectReason:
+        """Count a message rejected before :meth:`submit` could look at it (e.g. malformed)."""
+        return self._reject(reason)
 
     def _reject(self, reason: RejectReason) -> RejectReason:
         self.rejected[reason] += 1

@@ -108,6 +108,12 @@ def test_bad_messages_are_rejected_whole_and_counted(names, effort, reason):
     assert commands.accepted == 1
 
 
+def test_messages_rejected_before_submit_are_counted_too():
+    commands = table()
+    assert commands.reject(RejectReason.MALFORMED) is RejectReason.MALFORMED
+    assert commands.rejected_by_reason()['malformed'] == 1 and commands.accepted == 0
+
+
 def test_realtime_out_of_order_stamps_are_stale():
     commands = table()
     commands.submit(['index_pip'], [1.0], 2000, 0)
