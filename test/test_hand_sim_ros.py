@@ -9,6 +9,7 @@ it answers.
 from __future__ import annotations
 
 import math
+import signal
 import time
 from typing import TYPE_CHECKING, Any
 
@@ -146,7 +147,8 @@ def test_state_topics_contents_and_rate(realtime_sim: RosHarness):
     assert 0.9 < interval_ms < 1.6, interval_ms  # 1 kHz timer (1.6: a loaded 2-core machine)
     assert float(sim['step_rate_hz']) > 400.0
     assert joints.rate_hz() > 300.0
-    assert 'SCHED_FIFO priority 10' in harness.log('hand_sim')  # or why not, on stderr
+    log = harness.log('hand_sim')
+    assert 'hand_sim: SCHED_FIFO priority 10' in log or 'cannot use SCHED_FIFO' in log
 
 
 def test_pd_controller_moves_index_pip_to_20_degrees_realtime(realtime_sim: RosHarness):
@@ -390,6 +392,11 @@ def test_per_joint_overrides_from_the_command_line(ros_harness: RosHarness):
     limit, current, obstacle = described.descriptors
     assert limit.read_only and current.read_only and not obstacle.read_only
     assert '[A] range [0.001, 100]' in current.description
+    # SIGTERM is a clean stop too.
+    process = harness.processes['hand_sim']
+    process.send_signal(signal.SIGTERM)
+    assert process.wait(timeout=10) == 0, harness.log('hand_sim')
+    assert 'Traceback' not in harness.log('hand_sim')
 
 
 # ------------------------------------------------------------------------------------ lockstep
