@@ -8,12 +8,12 @@ QoS, chosen on purpose (see docs/interfaces.md):
 * ``STATE_QOS`` -- 1 kHz state and command streams (``/hand/joint_states``,
   ``/hand/motor_states``, ``/hand/motor_current_command``, ``/hand/controller/state``,
   ``/glove/joint_states``): RELIABLE so the recorder can prove zero loss on loopback, VOLATILE
-  (no late-joiner replay of stale states), KEEP_LAST 200. Control subscribers use depth 1 so they
+  (no late-joiner replay of stale states), KEEP_LAST 1000. Control subscribers use depth 1 so they
   always act on the newest sample instead of draining a queue.
 * ``REFERENCE_QOS`` -- ``/hand/reference``: RELIABLE, KEEP_LAST 10, VOLATILE.
 * ``LATCHED_QOS`` -- slowly changing descriptions: RELIABLE, TRANSIENT_LOCAL, KEEP_LAST 1.
 * ``/diagnostics`` and ``/clock`` use the ROS defaults (RELIABLE, VOLATILE) like the rest of
-  the ROS ecosystem, with depth 200 (``/clock`` runs at 1 kHz in lockstep).
+  the ROS ecosystem, with depth 1000 (``/clock`` runs at 1 kHz in lockstep).
 """
 
 from __future__ import annotations
@@ -40,8 +40,9 @@ STATE_QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
     history=HistoryPolicy.KEEP_LAST,
     # A reliable writer drops unacknowledged samples once its history is full, which a busy
-    # recorder sees as lost messages; 200 samples (0.2 s at 1 kHz) absorb its hiccups.
-    depth=200,
+    # recorder sees as lost messages; 1000 samples (1 s at 1 kHz, several seconds of wall time
+    # in lockstep) absorb its stalls on a loaded 2-core machine (200 still lost 2 in 60,000).
+    depth=1000,
 )
 CONTROL_SUB_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
@@ -62,7 +63,7 @@ LATCHED_QOS = QoSProfile(
     depth=1,
 )
 # /clock runs at 1 kHz in lockstep: the same history as the state streams (see STATE_QOS).
-DEFAULT_QOS = QoSProfile(depth=200)
+DEFAULT_QOS = QoSProfile(depth=1000)
 
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
