@@ -22,6 +22,8 @@ from datetime import datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TextIO
 
+import numpy as np
+
 from dlr_hand_control.bringup import BringupConfig, NodeSpec, Supervisor
 from dlr_hand_sim.plant.joints import FINGERS, JOINT_NAMES, finger_joints
 
@@ -42,7 +44,8 @@ OBJECT_CONTACT_DEG: dict[str, float] = {
     'middle_mcp': 68.0, 'middle_pip': 70.0,
     'ring_mcp': 70.0, 'ring_pip': 72.0,
 }
-OBJECT_STIFFNESS_NM_PER_RAD = 20.0  # a firm but not rigid object (rubber-covered cylinder)
+# A hard object: with J_d = 0 the torque settles with B_d/(K_d + K_e) = 60 ms (20 N·m/rad: 0.3 s).
+OBJECT_STIFFNESS_NM_PER_RAD = 100.0
 _RECORDER_SUMMARY = re.compile(r'bag_recorder: (finished|FAILED).*?lost (\d+)')
 
 
@@ -222,8 +225,28 @@ class Verdict:
         return all(ok for _, ok, _ in self.checks)
 
 
+def stamp_gaps(data: HandData, period_ns: int = 1_000_000) -> dict[str, int]:
+    """Missing samples per stamped stream in a lockstep recording (every step is published).
+
+    In lockstep each simulation step publishes one joint and one motor state, and each
+    controller answers it with one command and one controller state, all stamped with the
+    step's time; a gap longer than one period in a joint's stamps is a lost message.
+    """
+    gaps: dict[str, int] = {}
+    streams = {'joint_states': data.joint_states, 'motor_states': data.motor_states,
+               'motor_current_command': data.commands, 'controller/state': data.controller}
+    for topic, tracks in streams.items():
+        missing = 0
+        for track in tracks.values():
+            steps = np.diff(np.unique(np.asarray(track.t_ns, dtype=np.int64)))
+            missing += int(np.sum(np.maximum(np.round(steps / period_ns) - 1, 0)))
+        gaps[topic] = missing
+    return gaps
+
+
 def judge(report: AnalysisReport | None, *, nodes_ok: bool, lost: int | None,
-          recorded: bool, contact_joints: Sequence[str]) -> Verdict:
+          recorded: bool, contact_joints: Sequence[str],
+          gaps: dict[str, int] | None = None) -> Verdict:
     """The health verdict of a demo run (see the module docstring)."""
     checks: list[tuple[str, bool, str]] = [
         ('no node died', nodes_ok, 'every process ran until the requested stop'
@@ -233,6 +256,10 @@ def judge(report: AnalysisReport | None, *, nodes_ok: bool, lost: int | None,
         checks.append(('no message lost', lost == 0,
                        f'recorder reports {lost} lost' if lost is not None
                        else 'no recorder summary'))
+    if gaps is not None:
+        missing = sum(gaps.values())
+        checks.append(('no step missing in the bag', missing == 0,
+                       ', '.join(f'{topic} {count}' for topic, count in gaps.items())))
     if report is not None:
         for joint in contact_joints:
             try:
@@ -298,8 +325,9 @@ def run_demo(options: DemoOptions, out: TextIO = sys.stdout) -> int:
     if bag is not None and bag.exists():
         report, data = _analyse(bag, options, out)
     contact_joints = met_object(data) if data is not None else []
+    gaps = stamp_gaps(data) if data is not None and options.lockstep else None
     verdict = judge(report, nodes_ok=code == 0, lost=tee.lost, recorded=bag is not None,
-                    contact_joints=contact_joints)
+                    contact_joints=contact_joints, gaps=gaps)
     _print_summary(report, progress, verdict, contact_joints, out)
     if interrupted:
         print('[demo] interrupted before the end: verdict is about the part that ran',
