@@ -109,8 +109,12 @@ def mcap_sequences(bag: Path) -> dict[str, list[int]]:
     return sequences
 
 
+CONFIG = Path(__file__).resolve().parents[1] / 'config'
+
+
 def recorder_args(bag: Path, *extra: str) -> list[str]:
-    return ['--ros-args', '-p', f'output:={bag}', '-p', 'discovery_period_s:=0.2', *extra]
+    return ['--ros-args', '--params-file', str(CONFIG / 'bag_recorder.yaml'),
+            '-p', f'output:={bag}', '-p', 'discovery_period_s:=0.2', *extra]
 
 
 def test_recorder_loses_nothing_at_1khz_on_five_topics(ros_harness: RosHarness) -> None:
@@ -211,7 +215,8 @@ def test_player_timing_rate_remap_include_and_clock(ros_harness: RosHarness) -> 
     other = ros_harness.collect('/other', JointState)
     clock = ros_harness.collect('/clock', Clock)
     player = ros_harness.start_node(
-        'player', 'bag_player', str(bag), '--ros-args', '-p', 'rate:=2.0',
+        'player', 'bag_player', str(bag), '--ros-args',
+        '--params-file', str(CONFIG / 'bag_player.yaml'), '-p', 'rate:=2.0',
         '-p', 'topics:=[/glove/joint_states,/hand/joint_states]',
         '-p', "remap:=['/glove/joint_states:=/replay/glove']",
         '-p', 'publish_clock:=true', '-p', 'wait_for_subscribers:=true', '-p', 'delay_s:=0.3')
