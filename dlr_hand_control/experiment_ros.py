@@ -427,10 +427,13 @@ def execute(options: RunOptions) -> tuple[Any, Any, RunOutcome]:
         if code != 0:
             outcome.warnings.append(f'{name} exited with code {code} (log in {log_dir})')
     late = outcome.loop.get('controller_late_references', '0')
-    if late not in ('0', None):
+    if late != '0' and lockstep:
         msg = (f'{late} reference segments reached the controller after their start '
                'stamp: the run is not the offline schedule')
         raise ExperimentError(msg)
+    if late != '0':
+        outcome.warnings.append(f'{late} reference segments started more than half a period '
+                                'after their stamp (realtime loop jitter)')
     recording, report = recording_from_topics(scenario, config, plant, received,
                                               start_ns=start_ns, dt_s=dt_s, lockstep=lockstep)
     outcome.loop['topics'] = report.as_json()

@@ -40,7 +40,13 @@ from trajectory_msgs.msg import JointTrajectory
 
 from dlr_hand_control.control.config import config_from_parameters
 from dlr_hand_control.control.controller import ControllerInput, ParallelController
-from dlr_hand_control.control.reference import QuinticTrajectory, evaluate, retarget
+from dlr_hand_control.control.observer import ControlMode
+from dlr_hand_control.control.reference import (
+    JointReference,
+    QuinticTrajectory,
+    evaluate,
+    retarget,
+)
 from dlr_hand_control.control.specs import PARAM_SPECS
 from dlr_hand_control.controller_state import FIELDS, state_names
 from dlr_hand_control.errors import ConfigError
@@ -393,10 +399,24 @@ class JointControllerNode(Node):
         return ticks * self._period_s if rest == 0 else (stamp_ns - self._epoch_ns) / NS_PER_S
 
     def _restart(self, now_s: float, measurement: ControllerInput) -> None:
-        """Take the measured state as the reference: no jump on start, re-enable or a gap."""
+        """Take the measured state as the reference: no jump on start, re-enable or a gap.
+
+        A joint that starts in contact (the observer's rule: |τ| > τ_th) also keeps its
+        measured torque: its reference is θ + τ/K_d, so that the impedance law's τ_d equals
+        the torque it finds instead of unloading the finger at once.
+        """
         self._restart_pending = False
-        self._state = self._controller.initial_state(measurement)
-        self._trajectory = QuinticTrajectory.hold(measurement.joint_angle_rad, now_s)
+        state = self._controller.initial_state(measurement)
+        target = measurement.joint_angle_rad
+        contact = state.observer.mode == ControlMode.CONTACT
+        if contact.any():
+            k_d = self._controller.config.arrays.impedance.stiffness_nm_per_rad
+            offset = np.divide(measurement.joint_torque_nm, k_d,
+                               out=np.zeros_like(target), where=k_d > 0.0)
+            target = np.where(contact, target + offset, target)
+            state = self._controller.initial_state(measurement, JointReference.hold(target))
+        self._state = state
+        self._trajectory = QuinticTrajectory.hold(target, now_s)
 
     def _start_due_references(self, now_ns: int, now_s: float) -> None:
         half_period_ns = self._period_ns // 2
@@ -469,6 +489,7 @@ class JointControllerNode(Node):
             self._activity = Activity.DISABLED
             response.message = 'disabled: commanding 0 A' + (
                 f'; {dropped} waiting references dropped' if dropped else '')
+        response.message += self._after_stamp_text()
         response.success = True
         self.get_logger().info(response.message)
         return response
@@ -485,9 +506,16 @@ class JointControllerNode(Node):
                                 f'{self._stop_ramp_ns / NS_PER_S:g} s')
         else:
             response.message = 'already stopped or disabled'
+        response.message += self._after_stamp_text()
         response.success = True
         self.get_logger().info(response.message)
         return response
+
+    def _after_stamp_text(self) -> str:
+        """When a service takes effect: from the cycle after the latest state's stamp."""
+        if self._last_stamp_ns is None:
+            return ' (from the first hand state on)'
+        return f' (from the cycle after the hand state stamped {self._last_stamp_ns} ns)'
 
     # --- diagnostics ------------------------------------------------------------------------
 

@@ -1,0 +1,552 @@
+"""joint_controller as real processes with hand_sim, talked to over ROS from the test.
+
+Two module-wide setups keep the run short:
+
+* a realtime hand_sim (free space) for the realtime step, the two-finger kill/restart test and
+  the loop-rate measurement with 1 and 4 controllers; each test starts its own controllers and
+  resets the hand afterwards;
+* a lockstep hand_sim with one controller for all 12 joints and an obstacle above middle_pip
+  at 10° (pressed with a 25° reference: K_d·15° ≈ 150 N·mm, about 0.05 A of motor current),
+  for the lockstep step, runtime parameters, enable/stop.
+  Lockstep is deterministic and independent of the machine's load, so the tests of the
+  command/physics outcome use it.
+
+Tolerances are the issue's: within 0.2° of 20° at 1.5 s; zero current within command_timeout
++ one period (plus the hand_sim timer's own lateness in that window, which is measured);
+torque jump of a K_d change below 10 % of the step it causes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import re
+import signal
+import time
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
+from ros_helpers import DomainLease, RosHarness, diagnostic_values
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool, Trigger
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from dlr_hand_control.controller_state import decode_rows
+from dlr_hand_control.ros_common import REFERENCE_QOS, ns_to_stamp, stamp_to_ns
+from dlr_hand_sim.plant import JOINT_NAMES, finger_joints
+
+if TYPE_CHECKING:
+    from collections.abc import Iterator, Sequence
+    from pathlib import Path
+
+pytestmark = pytest.mark.ros
+
+DEG = math.pi / 180.0
+TIMEOUT_S = 0.02
+PERIOD_S = 0.001
+CONTROLLER_PARAMS = ('--params-file', 'config/joint_controller.yaml')
+CONTACT_JOINT = 'middle_pip'
+CONTACT_K_D = 0.57  # N·m/rad, the paper's (declared as a per-joint override to change it)
+PRESS_RAD = 25.0 * DEG
+OBSTACLE_RAD = 10.0 * DEG
+
+
+# --------------------------------------------------------------------------------- helpers
+@contextlib.contextmanager
+def leased_harness(tmp_dir: Path, node_name: str) -> Iterator[RosHarness]:
+    """A RosHarness on its own leased ROS_DOMAIN_ID (environment restored afterwards)."""
+    lease = DomainLease()
+    saved = {key: os.environ.get(key) for key in ('ROS_DOMAIN_ID',
+                                                  'ROS_AUTOMATIC_DISCOVERY_RANGE')}
+    os.environ['ROS_DOMAIN_ID'] = str(lease.domain_id)
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    harness = RosHarness(tmp_dir, lease.domain_id, node_name=node_name)
+    try:
+        yield harness
+    finally:
+        harness.close()
+        lease.release()
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+def start_controller(harness: RosHarness, name: str, joints: Sequence[str] | None = None,
+                     *extra: str) -> None:
+    """A joint_controller named ``name`` (same process name) for ``joints`` (default all)."""
+    args = ['--ros-args', *CONTROLLER_PARAMS, '-r', f'__node:={name}']
+    if joints is not None:
+        args += ['-p', f'joints:=[{",".join(joints)}]']
+    harness.start_node(name, 'joint_controller', *args, *extra)
+
+
+def send_reference(harness: RosHarness, publisher: Any, targets: dict[str, float], *,
+                   duration_s: float = 0.0, stamp_ns: int = 0) -> None:
+    message = JointTrajectory()
+    ns_to_stamp(stamp_ns, message.header.stamp)
+    message.joint_names = list(targets)
+    point = JointTrajectoryPoint(positions=list(targets.values()))
+    point.time_from_start.sec, point.time_from_start.nanosec = divmod(
+        round(duration_s * 1e9), 1_000_000_000)
+    message.points = [point]
+    publisher.publish(message)
+    harness.spin(0.01)
+
+
+def stamps(collector: Any) -> np.ndarray:
+    return np.array([stamp_to_ns(msg.header.stamp) for msg in collector.messages],
+                    dtype=np.int64)
+
+
+def column(collector: Any, joint: str, field: str = 'position') -> np.ndarray:
+    """One joint's values per message (by name; messages without the joint are NaN)."""
+    out = []
+    for msg in collector.messages:
+        names = list(msg.name)
+        out.append(getattr(msg, field)[names.index(joint)] if joint in names else math.nan)
+    return np.array(out)
+
+
+def effective_stamp(message: str) -> int:
+    """The stamp after which a ~/enable or ~/stop call takes effect (from its response)."""
+    match = re.search(r'stamped (\d+) ns', message)
+    assert match, message
+    return int(match.group(1))
+
+
+def latest_stamp(collector: Any) -> int:
+    return stamp_to_ns(collector.messages[-1].header.stamp) if collector.messages else -1
+
+
+def wait_until_stamp(harness: RosHarness, collector: Any, stamp_ns: int, what: str,
+                     seconds: float = 30.0) -> None:
+    harness.wait_for(what, lambda: latest_stamp(collector) >= stamp_ns, seconds)
+
+
+def latest_status(diagnostics: Any, name: str) -> dict[str, Any] | None:
+    for msg in reversed(diagnostics.messages):
+        values = diagnostic_values(msg, name)
+        if values is not None:
+            return values
+    return None
+
+
+def set_parameters(harness: RosHarness, node: str, values: dict[str, Any]) -> list[Any]:
+    """Through the node's ``set_parameters`` service (one result per parameter)."""
+    request = SetParameters.Request()
+    request.parameters = [Parameter(name, value=value).to_parameter_msg()
+                          for name, value in values.items()]
+    return list(harness.call(SetParameters, f'/{node}/set_parameters', request).results)
+
+
+def assert_within(angles_rad: np.ndarray, target_rad: float, tolerance_deg: float,
+                  what: str) -> None:
+    worst = float(np.max(np.abs(angles_rad - target_rad))) / DEG
+    print(f'{what}: largest deviation {worst:.4f}° (tolerance {tolerance_deg}°)')
+    assert angles_rad.size > 0 and worst <= tolerance_deg, (what, worst)
+
+
+def check_step(harness: RosHarness, label: str) -> None:
+    """Step index_pip to 20°: within 0.2° from 1.5 s to 2.0 s after the controller took it.
+
+    The start is the first cycle whose θ_d (``/hand/controller/state``) has left 0: the
+    reference's arrival, whatever the test process's own delay in reading the states.
+    """
+    joints = harness.collect('/hand/joint_states', JointState)
+    states = harness.collect('/hand/controller/state', JointState)
+    try:
+        harness.wait_for('controller states', lambda: len(states.messages) > 10, 30.0)
+        published_ns = latest_stamp(joints)
+        send_reference(harness, harness.reference, {'index_pip': 20.0 * DEG})
+        harness.wait_for('the reference to take effect', lambda: _theta_d(
+            states.messages[-1], 'index_pip') > 0.0, 10.0)
+        state_t = stamps(states)
+        theta_d = np.array([_theta_d(msg, 'index_pip') for msg in states.messages])
+        start_ns = int(state_t[np.argmax(theta_d > 0.0)])
+        wait_until_stamp(harness, joints, start_ns + 2_000_000_000, f'2 s after the step '
+                         f'({label})')
+        t = (stamps(joints) - start_ns) / 1e9
+        angle = column(joints, 'index_pip')
+        window = (t >= 1.5) & (t <= 2.0)
+        at_1_5 = angle[np.argmax(t >= 1.5)]
+        print(f'{label}: reference took effect {(start_ns - published_ns) / 1e6:.1f} ms after '
+              f'the latest state seen at publication; index_pip at 1.5 s: '
+              f'{at_1_5 / DEG:.4f}°, {window.sum()} states in 1.5-2 s')
+        assert_within(angle[window], 20.0 * DEG, 0.2, f'{label} step, 1.5-2.0 s')
+    finally:
+        harness.forget(joints, states)
+        send_reference(harness, harness.reference, {'index_pip': 0.0}, duration_s=0.7)
+        harness.spin(0.3)
+
+
+def _theta_d(msg: Any, joint: str) -> float:
+    rows = decode_rows(msg.name, [msg.position])
+    return float(rows.theta_d_rad[0, rows.joints.index(joint)])
+
+
+# ------------------------------------------------------------------------------ realtime
+@pytest.fixture(scope='class')
+def realtime_sim(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosHarness]:
+    """A realtime hand_sim (free space) shared by the tests of one class."""
+    with leased_harness(tmp_path_factory.mktemp('realtime'), 'realtime_test') as harness:
+        harness.start_node('hand_sim', 'hand_sim', '--ros-args', '--params-file',
+                           'config/hand_sim.yaml', '-p', f'command_timeout:={TIMEOUT_S}')
+        states = harness.collect('/hand/joint_states', JointState)
+        harness.wait_for('hand_sim states', lambda: len(states.messages) > 5, 30.0)
+        harness.forget(states)
+        harness.reference = harness.node.create_publisher(  # type: ignore[attr-defined]
+            JointTrajectory, '/hand/reference', REFERENCE_QOS)
+        yield harness
+        assert harness.processes['hand_sim'].poll() is None, harness.log('hand_sim')
+        assert harness.stop('hand_sim') == 0, harness.log('hand_sim')
+
+
+def finish(harness: RosHarness, *names: str) -> None:
+    """Stop controllers (SIGINT: clean exit 0, no traceback) and reset the hand."""
+    for name in names:
+        assert harness.stop(name) == 0, harness.log(name)
+        assert 'Traceback' not in harness.log(name), harness.log(name)
+    harness.spin(0.1)
+    harness.call(Trigger, '/hand_sim/reset', Trigger.Request())
+
+
+@pytest.mark.usefixtures('realtime_sim')
+class TestRealtime:
+    """Realtime hand_sim: wall-clock loop, stamps on hand_sim's clock."""
+
+    def test_step_to_20_degrees_realtime(self, realtime_sim: RosHarness):
+        harness = realtime_sim
+        start_controller(harness, 'rt_controller')
+        try:
+            check_step(harness, 'realtime')
+        finally:
+            finish(harness, 'rt_controller')
+
+    def test_two_finger_controllers_kill_and_restart(self, realtime_sim: RosHarness):
+        two_finger_kill_and_restart(realtime_sim)
+
+    def test_loop_rate_with_one_and_four_controllers(self, realtime_sim: RosHarness):
+        loop_rate_with_one_and_four_controllers(realtime_sim)
+
+
+def two_finger_kill_and_restart(harness: RosHarness) -> None:
+    """Index and ring controllers; SIGKILL index mid-move; ring goes on; restart index."""
+    index, ring = finger_joints('index'), finger_joints('ring')
+    joints = harness.collect('/hand/joint_states', JointState)
+    motors = harness.collect('/hand/motor_states', JointState)
+    commands = harness.collect('/hand/motor_current_command', JointState)
+    start_controller(harness, 'index_controller', index)
+    start_controller(harness, 'ring_controller', ring)
+    try:
+        harness.wait_for('both controllers commanding', lambda: {
+            msg.name[0] for msg in commands.messages[-50:]} >= {index[0], ring[0]}, 30.0)
+        # Both follow: a slow index move (about 2 A of viscous current) and a ring step.
+        start_ns = latest_stamp(joints)
+        send_reference(harness, harness.reference, {'ring_pip': 15.0 * DEG})
+        send_reference(harness, harness.reference, {'index_pip': 80.0 * DEG}, duration_s=3.0)
+        wait_until_stamp(harness, joints, start_ns + 1_500_000_000, 'ring at its target')
+        ring_now = column(joints, 'ring_pip')[-200:]
+        assert_within(ring_now, 15.0 * DEG, 0.2, 'ring_pip follows')
+        index_current = abs(column(motors, 'index_pip', 'effort')[-1])
+        print(f'index_pip current while moving: {index_current:.2f} A')
+        assert index_current > 0.5
+
+        # SIGKILL the index controller mid-move.
+        killed_ns = time.time_ns()
+        harness.processes['index_controller'].send_signal(signal.SIGKILL)
+        harness.processes['index_controller'].wait()
+        send_reference(harness, harness.reference, {'ring_pip': 5.0 * DEG})
+        harness.spin(1.2)
+        last_cmd_ns = max(stamp_to_ns(msg.header.stamp) for msg in commands.messages
+                          if 'index_pip' in msg.name)
+        motor_stamps = stamps(motors)
+        current = np.abs(column(motors, 'index_pip', 'effort'))
+        after = motor_stamps > last_cmd_ns
+        zero = after & np.all(np.abs(np.stack([column(motors, j, 'effort') for j in index])
+                                     ) < 1e-3, axis=0)
+        assert zero.any(), 'index currents never reached zero'
+        zero_ns = int(motor_stamps[zero][0])
+        window = motor_stamps[(motor_stamps >= last_cmd_ns) & (motor_stamps <= zero_ns)]
+        lateness_ns = max(int(np.diff(window).max()) - 1_000_000, 0) if window.size > 1 else 0
+        delay_s = (zero_ns - last_cmd_ns) / 1e9
+        limit_s = TIMEOUT_S + PERIOD_S + lateness_ns / 1e9
+        print(f'index current {current[after][0]:.2f} A at the last command; zero after '
+              f'{delay_s * 1e3:.1f} ms (limit command_timeout + one period = '
+              f'{(TIMEOUT_S + PERIOD_S) * 1e3:.0f} ms, + {lateness_ns / 1e6:.1f} ms of '
+              f'measured hand_sim timer lateness); kill to last command '
+              f'{(last_cmd_ns - killed_ns) / 1e6:.1f} ms')
+        assert delay_s <= limit_s
+        assert np.all(np.abs(np.stack([column(motors, j, 'effort') for j in index]))[
+            :, motor_stamps > zero_ns] < 1e-3), 'index current came back while dead'
+        # The other finger keeps working.
+        ring_stamps = stamps(joints)
+        ring_after = column(joints, 'ring_pip')[ring_stamps > zero_ns + 800_000_000]
+        assert_within(ring_after, 5.0 * DEG, 0.2, 'ring_pip after the kill')
+
+        # Restart: the new controller starts from the measured state (no jump).
+        rest_angles = {j: column(joints, j)[-1] for j in index}
+        restart_ns = latest_stamp(joints)
+        start_controller(harness, 'index_controller', index)
+        harness.wait_for('the restarted controller', lambda: any(
+            'index_pip' in msg.name and stamp_to_ns(msg.header.stamp) > restart_ns
+            for msg in commands.messages[-20:]), 30.0)
+        first_ns = min(stamp_to_ns(msg.header.stamp) for msg in commands.messages
+                       if 'index_pip' in msg.name and stamp_to_ns(msg.header.stamp) > restart_ns)
+        wait_until_stamp(harness, joints, first_ns + 500_000_000, '0.5 s of the new controller')
+        new = [msg for msg in commands.messages if 'index_pip' in msg.name
+               and stamp_to_ns(msg.header.stamp) >= first_ns]
+        effort = np.array([list(msg.effort) for msg in new])
+        steps_a = np.abs(np.diff(effort, axis=0)).max() if len(effort) > 1 else 0.0
+        moved = {j: abs(column(joints, j)[stamps(joints) >= first_ns] - rest_angles[j]).max()
+                 / DEG for j in index}
+        print(f'restart: first command {np.abs(effort[0]).max():.4f} A, largest step '
+              f'{steps_a:.4f} A, joints moved {moved} °')
+        assert np.abs(effort[0]).max() <= 0.05
+        assert steps_a <= 0.1
+        assert max(moved.values()) <= 0.2
+    finally:
+        harness.forget(joints, motors, commands)
+        finish(harness, 'index_controller', 'ring_controller')
+
+
+def _loop_stats(harness: RosHarness, names: Sequence[str], seconds: float
+                ) -> dict[str, dict[str, Any]]:
+    """Run ``seconds``, then the latest diagnostics of hand_sim and each controller."""
+    diagnostics = harness.collect('/diagnostics', DiagnosticArray)
+    harness.spin(seconds)
+    harness.forget(diagnostics)
+    out: dict[str, dict[str, Any]] = {}
+    sim = latest_status(diagnostics, 'hand_sim: simulation')
+    assert sim is not None
+    out['hand_sim'] = sim
+    for name in names:
+        status = latest_status(diagnostics, f'{name}: controller')
+        assert status is not None, name
+        out[name] = status
+    return out
+
+
+def loop_rate_with_one_and_four_controllers(harness: RosHarness) -> None:
+    """Measured, reported (printed), and judged only on the outcome: every joint commanded."""
+    report = []
+    for label, layout in (('1 controller', {'all_controller': None}),
+                          ('4 controllers', {f'{finger}_controller': finger_joints(finger)
+                                             for finger in ('thumb', 'index', 'middle',
+                                                            'ring')})):
+        for name, joints in layout.items():
+            start_controller(harness, name, joints)
+        try:
+            commands = harness.collect('/hand/motor_current_command', JointState)
+            harness.wait_for(f'{label} commanding every joint', lambda c=commands: {
+                n for msg in c.messages[-200:] for n in msg.name} >= set(JOINT_NAMES), 30.0)
+            harness.forget(commands)
+            harness.spin(1.0)  # settle after start-up
+            first = _loop_stats(harness, list(layout), 0.6)
+            second = _loop_stats(harness, list(layout), 3.0)
+            sim0, sim1 = first['hand_sim'], second['hand_sim']
+            steps = int(sim1['steps']) - int(sim0['steps'])
+            late = int(sim1['late_steps']) - int(sim0['late_steps'])
+            answered = []
+            for name in layout:
+                cycles = int(second[name]['cycles']) - int(first[name]['cycles'])
+                answered.append(cycles / steps)
+            late_cmd = int(sim1['late_command_steps']) - int(sim0['late_command_steps'])
+            line = (f'{label}: hand_sim {float(sim1["step_rate_hz"]):.0f} steps/s, late steps '
+                    f'{100 * late / steps:.2f} %, steps where a joint held a command older than '
+                    f'the latest state {100 * late_cmd / steps:.1f} %, controllers answered '
+                    f'{", ".join(f"{100 * a:.0f} %" for a in answered)} of the states; '
+                    'controller late cycles '
+                    + ', '.join(f'{second[n]["late_fraction"]}' for n in layout))
+            report.append(line)
+            print(line)
+            assert steps > 0 and all(a > 0.2 for a in answered), line
+        finally:
+            finish(harness, *layout)
+    print('\n'.join(report))
+
+
+# ------------------------------------------------------------------------------ lockstep
+@pytest.fixture(scope='class')
+def lockstep_suite(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosHarness]:
+    """Lockstep hand_sim (obstacle above middle_pip) and one controller for all 12 joints."""
+    with leased_harness(tmp_path_factory.mktemp('lockstep'), 'lockstep_test') as harness:
+        harness.start_node('hand_sim', 'hand_sim', '--ros-args', '--params-file',
+                           'config/hand_sim.yaml', '-p', 'sim_mode:=lockstep', '-p',
+                           f'plant.joints.{CONTACT_JOINT}.environment.upper_obstacle_rad:='
+                           f'{OBSTACLE_RAD!r}')
+        start_controller(harness, 'joint_controller', None, '-p', 'use_sim_time:=true', '-p',
+                         f'overrides.{CONTACT_JOINT}.impedance.k_d_nm_per_rad:={CONTACT_K_D}')
+        states = harness.collect('/hand/joint_states', JointState)
+        harness.wait_for('lockstep running', lambda: latest_stamp(states) > 100_000_000, 60.0)
+        harness.forget(states)
+        harness.reference = harness.node.create_publisher(  # type: ignore[attr-defined]
+            JointTrajectory, '/hand/reference', REFERENCE_QOS)
+        yield harness
+        for name in ('joint_controller', 'hand_sim'):
+            assert harness.processes[name].poll() is None, harness.log(name)
+            assert harness.stop(name) == 0, harness.log(name)
+            assert 'Traceback' not in harness.log(name), harness.log(name)
+
+
+class TestLockstep:
+    """Lockstep hand_sim and one controller: deterministic, independent of the load."""
+
+    def test_step_to_20_degrees_lockstep(self, lockstep_suite: RosHarness):
+        check_step(lockstep_suite, 'lockstep')
+
+    def test_runtime_k_d_change_is_bumpless_and_bad_changes_are_rejected(
+            self, lockstep_suite: RosHarness):
+        runtime_k_d_change(lockstep_suite)
+
+    def test_enable_disable_and_stop(self, lockstep_suite: RosHarness):
+        enable_disable_and_stop(lockstep_suite)
+
+
+def press(harness: RosHarness, joints: Any, *, settle_s: float = 1.5) -> int:
+    """Reference middle_pip to 25° (obstacle at 10°) and wait until pressed; the stamp."""
+    send_reference(harness, harness.reference, {CONTACT_JOINT: PRESS_RAD}, duration_s=0.3)
+    start = latest_stamp(joints)
+    wait_until_stamp(harness, joints, start + round(settle_s * 1e9), 'pressing the obstacle')
+    return latest_stamp(joints)
+
+
+def release(harness: RosHarness, joints: Any) -> None:
+    send_reference(harness, harness.reference, {CONTACT_JOINT: 0.0}, duration_s=0.3)
+    wait_until_stamp(harness, joints, latest_stamp(joints) + 600_000_000, 'release')
+
+
+def runtime_k_d_change(harness: RosHarness) -> None:
+    """K_d halved in contact: takes effect, no jump; (17) and K_d < 0 rejected."""
+    joints = harness.collect('/hand/joint_states', JointState)
+    states = harness.collect('/hand/controller/state', JointState)
+    try:
+        pressed_ns = press(harness, joints)
+        torque = column(joints, CONTACT_JOINT, 'effort')
+        before = float(np.mean(torque[-100:]))
+        assert abs(before - CONTACT_K_D * (PRESS_RAD - OBSTACLE_RAD)) < 0.01, before
+        # Invalid changes: (17) violated, negative K_d; rejected with a reason, nothing changes.
+        bad = set_parameters(harness, 'joint_controller', {'smc.c2': 100.0})
+        print(f'smc.c2 = 100: {bad[0].reason}')
+        assert not bad[0].successful and '17' in bad[0].reason
+        negative = set_parameters(harness, 'joint_controller',
+                                  {f'overrides.{CONTACT_JOINT}.impedance.k_d_nm_per_rad': -1.0})
+        print(f'K_d = -1: {negative[0].reason}')
+        assert not negative[0].successful and negative[0].reason
+        assert harness.get_parameters('joint_controller', ['smc.c2']) == [300.0]
+        harness.spin(0.3)
+        torque = column(joints, CONTACT_JOINT, 'effort')
+        assert abs(float(np.mean(torque[-100:])) - before) < 0.005 * before
+
+        # A valid change in contact: K_d halved.
+        changed_ns = latest_stamp(joints)
+        good = set_parameters(harness, 'joint_controller',
+                              {f'overrides.{CONTACT_JOINT}.impedance.k_d_nm_per_rad':
+                               CONTACT_K_D / 2})
+        assert good[0].successful, good[0].reason
+        wait_until_stamp(harness, joints, changed_ns + 800_000_000, 'the new torque')
+        t = stamps(joints)
+        torque = column(joints, CONTACT_JOINT, 'effort')
+        after = float(np.mean(torque[-100:]))
+        step = before - after
+        transition = torque[t >= changed_ns - 50_000_000]
+        jump = float(np.max(np.abs(np.diff(transition))))
+        print(f'K_d {CONTACT_K_D} -> {CONTACT_K_D / 2} N·m/rad in contact: torque '
+              f'{before * 1e3:.1f} -> {after * 1e3:.1f} N·mm, largest change per cycle '
+              f'{jump * 1e3:.2f} N·mm = {100 * jump / step:.1f} % of the step')
+        assert step > 0.3 * before  # it took effect (about half)
+        assert jump <= 0.1 * step
+        rows = decode_rows(states.messages[-1].name, [states.messages[-1].position])
+        assert rows.mode[0, rows.joints.index(CONTACT_JOINT)] == 1
+        assert pressed_ns > 0
+    finally:
+        set_parameters(harness, 'joint_controller',
+                       {f'overrides.{CONTACT_JOINT}.impedance.k_d_nm_per_rad': CONTACT_K_D})
+        release(harness, joints)
+        harness.forget(joints, states)
+
+
+def enable_disable_and_stop(harness: RosHarness) -> None:
+    """~/enable false: 0 A; true: resumes from the measured state; ~/stop: ramp to 0."""
+    joints = harness.collect('/hand/joint_states', JointState)
+    commands = harness.collect('/hand/motor_current_command', JointState)
+    try:
+        press(harness, joints)
+        held_a = float(np.mean(column(commands, CONTACT_JOINT, 'effort')[-100:]))
+        held_nm = float(np.mean(column(joints, CONTACT_JOINT, 'effort')[-100:]))
+        print(f'{CONTACT_JOINT} holds {held_nm * 1e3:.1f} N·mm with {held_a:.3f} A on average')
+        assert abs(held_nm - CONTACT_K_D * (PRESS_RAD - OBSTACLE_RAD)) < 0.01
+
+        response = harness.call(SetBool, '/joint_controller/enable', SetBool.Request(data=False))
+        assert response.success, response.message
+        off_ns = effective_stamp(response.message)
+        wait_until_stamp(harness, commands, off_ns + 300_000_000, 'disabled commands')
+        t = stamps(commands)
+        efforts = np.stack([column(commands, j, 'effort') for j in JOINT_NAMES])
+        zeros = int(np.sum(t > off_ns))
+        print(f'disable ({response.message}): {zeros} cycles since, all 0 A: '
+              f'{bool(np.all(efforts[:, t > off_ns] == 0.0))}; the cycle before '
+              f'{efforts[JOINT_NAMES.index(CONTACT_JOINT), t <= off_ns][-1]:.3f} A')
+        assert zeros >= 200 and np.all(efforts[:, t > off_ns] == 0.0)
+        motor = harness.collect('/hand/motor_states', JointState)
+        harness.wait_for('motor states', lambda: len(motor.messages) > 5, 10.0)
+        harness.forget(motor)
+        assert abs(motor.messages[-1].effort[JOINT_NAMES.index(CONTACT_JOINT)]) < 1e-6
+
+        response = harness.call(SetBool, '/joint_controller/enable', SetBool.Request(data=True))
+        assert response.success, response.message
+        on_ns = effective_stamp(response.message)
+        wait_until_stamp(harness, joints, on_ns, 'the state of the re-enable')
+        before = stamps(joints) <= on_ns
+        angle_on = column(joints, CONTACT_JOINT)[before][-1]
+        torque_on = column(joints, CONTACT_JOINT, 'effort')[before][-1]
+        wait_until_stamp(harness, commands, on_ns + 400_000_000, 're-enabled commands')
+        t = stamps(commands)
+        effort = column(commands, CONTACT_JOINT, 'effort')[t > on_ns]
+        after = stamps(joints) > on_ns
+        moved = np.abs(column(joints, CONTACT_JOINT)[after] - angle_on).max()
+        torque_change = np.abs(column(joints, CONTACT_JOINT, 'effort')[after] - torque_on).max()
+        steps_a = float(np.abs(np.diff(effort)).max())
+        print(f're-enable in contact ({torque_on * 1e3:.1f} N·mm still on the tendon): largest '
+              f'command step {steps_a:.4f} A, torque changed by at most '
+              f'{torque_change * 1e3:.2f} N·mm, joint moved {moved / DEG:.4f}°')
+        # Bumpless as for the mode switches of fig7d: < 10 % of the current limit per cycle;
+        # and the finger keeps its grasp (torque within 10 %) and its place.
+        assert steps_a <= 0.5 and torque_change <= 0.1 * abs(torque_on)
+        assert moved <= 0.2 * DEG
+
+        press(harness, joints)
+        held_a = float(np.mean(column(commands, CONTACT_JOINT, 'effort')[-20:]))
+        response = harness.call(Trigger, '/joint_controller/stop', Trigger.Request())
+        assert response.success, response.message
+        stop_ns = effective_stamp(response.message)
+        wait_until_stamp(harness, commands, stop_ns + 400_000_000, 'the stop ramp')
+        t = stamps(commands)
+        effort = column(commands, CONTACT_JOINT, 'effort')
+        # The ramp is u0·(1 - k·period/stop_ramp_time), k = 1..100: find its end (the first
+        # 0 A after the call) and check the 100 cycles up to it are that straight line.
+        zero = np.flatnonzero((t > stop_ns) & (effort == 0.0))
+        assert zero.size, 'the stop never reached 0 A'
+        end = int(zero[0])
+        cycles = round(0.1 / PERIOD_S)
+        ramp = effort[end - cycles:end + 1]
+        start_offset_ms = (t[end - cycles] - stop_ns) / 1e6
+        bend = float(np.max(np.abs(np.diff(ramp, 2))))
+        print(f'stop from {ramp[0]:.4f} A (holding about {held_a:.3f} A): a straight ramp to '
+              f'0 A over {cycles} cycles (largest second difference {bend:.2e} A), starting '
+              f'{start_offset_ms:.1f} ms after the stamp it took effect after')
+        assert bend <= 1e-9 and abs(ramp[0]) > 0.0
+        assert np.all(np.diff(np.abs(ramp)) <= 1e-12)  # monotone towards zero
+        assert start_offset_ms == 0.0  # the ramp's u0 is the command of that very cycle
+        assert t[end] - stop_ns == round(0.1 * 1e9)
+        assert np.all(effort[end:] == 0.0)  # then disabled: 0 A
+    finally:
+        harness.call(SetBool, '/joint_controller/enable', SetBool.Request(data=True))
+        release(harness, joints)
+        harness.forget(joints, commands)
