@@ -72,6 +72,10 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--pid-gains', type=float, nargs=3, default=None,
                         metavar=('KP', 'KI', 'KD'),
                         help='PID gains [A/rad, A/(rad·s), A·s/rad] (default: the tuned ones)')
+    parser.add_argument('--within-design-bounds', action='store_true',
+                        help='draw J_m, B_m, K_I, R_m, L_m and the motor friction within the '
+                             "controller's design bounds (bounds.* of the params file), the "
+                             "other parameters within ±spread: the paper's claim proper")
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
     parser.set_defaults(func=run)
 
@@ -92,7 +96,8 @@ def build_spec(args: argparse.Namespace) -> SweepSpec:
     gains = PidGains() if args.pid_gains is None else PidGains(*args.pid_gains)
     spec = SweepSpec(args.experiment, controllers, args.samples, check_spread(args.spread),
                      args.seed, SamplingMethod(args.method),
-                     str(args.config.resolve()) if args.config is not None else '', gains)
+                     str(args.config.resolve()) if args.config is not None else '', gains,
+                     design_bounds=args.within_design_bounds)
     from dlr_hand_control.sweep.run import plan_tasks
 
     plan_tasks(spec)  # validates count, seed and method up front

@@ -52,7 +52,9 @@ class PidGains:
     """Gains of the PID baseline (joint side, current in A).
 
     The defaults are the result of :func:`tune_pid` on the nominal fig7b step (see the module
-    docstring and docs/robustness.md).
+    docstring and docs/robustness.md): ITAE 0.01457 deg·s²; the grid's best point with a
+    gain margin was (100, 2000, 3.0) with 0.0211 deg·s²; 1.1 × the defaults already
+    limit-cycles when doubled, so the margin is just above 2.
 
     Attributes:
         kp_a_per_rad: Proportional gain on the joint angle error [A/rad].
@@ -63,9 +65,9 @@ class PidGains:
         acceleration_feedforward: Fraction of the nominal g²J_m·d²θ_d/dt² fed forward [1].
     """
 
-    kp_a_per_rad: float = 71.0
-    ki_a_per_rad_s: float = 950.0
-    kd_a_s_per_rad: float = 0.33
+    kp_a_per_rad: float = 121.4
+    ki_a_per_rad_s: float = 1925.0
+    kd_a_s_per_rad: float = 3.017
     tracking_time_s: float = 0.0
     velocity_feedforward: float = 1.0
     acceleration_feedforward: float = 1.0

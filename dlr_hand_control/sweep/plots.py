@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from dlr_hand_control.sweep.report import ALL_TARGETS
-from dlr_hand_control.sweep.sampling import PARAMETERS
+from dlr_hand_control.sweep.sampling import DERIVED, PARAMETERS, analysis_factors
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -44,9 +44,13 @@ def write_plots(report: SweepReport, directory: Path) -> list[Path]:
     outcome = report.outcome
     experiment = outcome.spec.experiment
     labels = [t.label for t in report.controllers[0].targets] if report.controllers else []
-    varied = [info for info in PARAMETERS
-              if len({dict(r.factors).get(info.parameter.value, 1.0)
-                      for r in outcome.results}) > 1] or list(PARAMETERS)
+    names = [info.parameter.value for info in PARAMETERS] + list(DERIVED)
+    titles = {info.parameter.value: info.description for info in PARAMETERS}
+    titles.update({name: 'ratio (current per speed)' if name.startswith('B_m') else
+                   'ratio (current per acceleration)' for name in DERIVED})
+    table = {r.key: analysis_factors(r.factors) for r in outcome.results}
+    varied = [name for name in names
+              if len({row[name] for row in table.values()}) > 1] or names
     columns = min(5, len(varied))
     rows = math.ceil(len(varied) / columns)
     paths = []
@@ -56,7 +60,7 @@ def write_plots(report: SweepReport, directory: Path) -> list[Path]:
         figure, axes = plt.subplots(rows, columns, figsize=(3.2 * columns, 2.8 * rows),
                                     squeeze=False, sharey=True)
         positive = True
-        for panel, info in zip(axes.flat, varied, strict=False):
+        for panel, name in zip(axes.flat, varied, strict=False):
             failed_counts = []
             for summary in report.controllers:
                 controller = summary.controller
@@ -68,7 +72,7 @@ def write_plots(report: SweepReport, directory: Path) -> list[Path]:
                     if result.failed or target is None or not math.isfinite(target.value):
                         failed += 1
                         continue
-                    x.append(dict(result.factors).get(info.parameter.value, 1.0))
+                    x.append(table[result.key][name])
                     y.append(target.value)
                     ok.append(target.passed)
                 failed_counts.append(f'{controller}: {failed}')
@@ -79,8 +83,8 @@ def write_plots(report: SweepReport, directory: Path) -> list[Path]:
                 panel.scatter(xs[~oks], ys[~oks], s=22, color=colour, marker='x',
                               label=f'{controller} missed')
             panel.axhline(limit, color='k', linestyle='--', linewidth=0.8)
-            panel.set_xlabel(f'{info.parameter.value} / nominal')
-            panel.set_title(f'{info.description}\nno value: {", ".join(failed_counts)}',
+            panel.set_xlabel(f'{name} / nominal')
+            panel.set_title(f'{titles[name]}\nno value: {", ".join(failed_counts)}',
                             fontsize=7)
             panel.grid(alpha=0.3)
         for panel in list(axes.flat)[len(varied):]:

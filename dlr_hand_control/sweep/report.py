@@ -6,8 +6,9 @@
   ranked by how *bad* a value is for that target (large for ``<=``, small for ``>=``, far from
   the limit for ``==``; NaN and failed runs rank worst). "p95" is the value that 95 % of the
   plants meet or beat. Quantiles are empirical (the inverted CDF: a value some plant had).
-* **What breaks first**: for each target some plants miss, the parameter whose factor best
-  separates the failing plants from the passing ones: the Mann–Whitney AUC of the factor
+* **What breaks first**: for each target some plants miss, the parameter (or the ratio
+  B_m/K_I, J_m/K_I of two that act together) whose factor best separates the failing plants
+  from the passing ones: the Mann–Whitney AUC of the factor
   (failing vs passing), reported as separation ``|2·AUC − 1|`` (0 = no relation, 1 = a clean
   threshold) and the side (high/low values) where the failures are.
 """
@@ -21,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from dlr_hand_control.sweep.results import encode_float
-from dlr_hand_control.sweep.sampling import PARAMETERS
+from dlr_hand_control.sweep.sampling import analysis_factors
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -141,8 +142,8 @@ def attribute(label: str, results: Sequence[SampleResult], passed: Sequence[bool
     if failing_count in {0, len(results)}:
         return None
     best: tuple[float, str, float] | None = None
-    factors = {info.parameter.value: np.array([dict(r.factors).get(info.parameter.value, 1.0)
-                                               for r in results]) for info in PARAMETERS}
+    table = [analysis_factors(r.factors) for r in results]
+    factors = {name: np.array([row[name] for row in table]) for name in table[0]}
     for name, values in factors.items():
         if np.ptp(values) == 0.0:
             continue
@@ -228,9 +229,12 @@ def format_report(report: SweepReport) -> str:
     outcome = report.outcome
     spec = outcome.spec
     names = [s.controller.upper() for s in report.controllers]
+    ranges = (f'J_m, B_m, K_I, R_m, L_m, T_f_motor within the design bounds, the rest '
+              f'±{100.0 * spec.spread:g} %' if spec.design_bounds
+              else f'±{100.0 * spec.spread:g} % around the defaults')
     lines = [
         f'{spec.experiment} sweep: {spec.samples} plants, {spec.method.value}, '
-        f'±{100.0 * spec.spread:g} % around the defaults, seed {spec.seed}; controllers '
+        f'{ranges}, seed {spec.seed}; controllers '
         f'designed for the nominal bounds and kept fixed; ran on {outcome.engine}'
         + ('' if outcome.complete else
            f' — INCOMPLETE: {len(outcome.results)} of '
@@ -297,6 +301,7 @@ def report_json(report: SweepReport) -> dict[str, Any]:
     return {
         'experiment': spec.experiment, 'samples': spec.samples, 'spread': spec.spread,
         'seed': spec.seed, 'method': spec.method.value, 'engine': outcome.engine,
+        'design_bounds': spec.design_bounds,
         'complete': outcome.complete, 'interrupted': outcome.interrupted,
         'results_file': str(outcome.results_path), 'pid_gains': spec.pid_gains.as_dict(),
         'controllers': {

@@ -42,6 +42,8 @@ class SweepSpec:
         method: ``uniform`` or ``lhs``.
         config_path: Controller params file ('' = config/joint_controller.yaml).
         pid_gains: Gains of the PID baseline.
+        design_bounds: J_m, B_m, K_I, R_m, L_m and the motor friction span the controller's
+            design bounds (``bounds.*`` of the params file) instead of ±spread.
     """
 
     experiment: str
@@ -52,6 +54,7 @@ class SweepSpec:
     method: SamplingMethod
     config_path: str = ''
     pid_gains: PidGains = field(default_factory=PidGains)
+    design_bounds: bool = False
 
     def header(self) -> dict[str, Any]:
         """The header line's content."""
@@ -60,6 +63,7 @@ class SweepSpec:
             'controllers': [c.value for c in self.controllers], 'samples': self.samples,
             'spread': self.spread, 'seed': self.seed, 'method': self.method.value,
             'config_path': self.config_path, 'pid_gains': self.pid_gains.as_dict(),
+            'design_bounds': self.design_bounds,
         }
 
 

@@ -18,7 +18,12 @@ from dlr_hand_control.sweep.results import (
     check_header,
     read_results,
 )
-from dlr_hand_control.sweep.sampling import PARAMETERS, SweepParameter, draw_samples
+from dlr_hand_control.sweep.sampling import (
+    PARAMETERS,
+    SweepParameter,
+    design_bounds_ranges,
+    draw_samples,
+)
 from dlr_hand_control.sweep.tasks import SWEEP_EXPERIMENTS, SampleResult, SampleTask
 
 if TYPE_CHECKING:
@@ -71,8 +76,15 @@ def plan_tasks(spec: SweepSpec) -> tuple[SampleTask, ...]:
     if not spec.controllers:
         msg = 'a sweep needs at least one controller'
         raise SweepError(msg)
+    ranges = None
+    if spec.design_bounds:
+        from dlr_hand_control.control import load_controller_config
+        from dlr_hand_control.experiments import JOINT
+
+        config = load_controller_config(spec.config_path or None, (JOINT,))
+        ranges = design_bounds_ranges(config.joints[0].bounds)
     samples = draw_samples(spec.samples, spread=spec.spread, seed=spec.seed, method=spec.method,
-                           parameters=varied_parameters(spec.experiment))
+                           parameters=varied_parameters(spec.experiment), ranges=ranges)
     return tuple(SampleTask(spec.experiment, controller, sample, spec.config_path,
                             spec.pid_gains)
                  for sample in samples for controller in spec.controllers)

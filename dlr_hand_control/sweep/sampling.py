@@ -1,9 +1,11 @@
 """Perturbed plants: which parameters vary, and how samples are drawn.
 
-Every varied parameter is multiplied by a factor ``f = 1 + spread·(2·u − 1)``, ``u ∈ [0, 1)``,
-so it lies within ±spread of its default (the hand_sim defaults of
-:data:`dlr_hand_sim.plant.PARAM_SPECS`, and the experiments' obstacle stiffness). The same
-factor applies to every joint of the hand (one sampled hand). ``u`` comes from
+Every varied parameter is multiplied by a factor ``f = lo + (hi − lo)·u``, ``u ∈ [0, 1)``; by
+default ``[lo, hi] = [1 − spread, 1 + spread]``, so it lies within ±spread of its default (the
+hand_sim defaults of :data:`dlr_hand_sim.plant.PARAM_SPECS`, and the experiments' obstacle
+stiffness). :func:`design_bounds_ranges` gives the ranges of the controller's design bounds
+instead, for the parameters the sliding mode design knows. The same factor applies to every
+joint of the hand (one sampled hand). ``u`` comes from
 
 * ``uniform``: sample ``i`` draws its own ``u`` from ``SeedSequence(seed, spawn_key=(0, i))``,
   so a sample does not depend on how many samples the sweep has, nor on who runs it;
@@ -32,6 +34,8 @@ from dlr_hand_sim.plant import PARAM_SPECS, PlantParams, build_plant_params
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
+
+    from dlr_hand_control.control import PlantBounds
 
 #: Largest spread: a factor must stay positive.
 MAX_SPREAD = 0.95
@@ -171,7 +175,8 @@ def unit_samples(count: int, seed: int, method: SamplingMethod
 
 
 def draw_samples(count: int, *, spread: float, seed: int, method: SamplingMethod,
-                 parameters: Mapping[SweepParameter, bool] | None = None
+                 parameters: Mapping[SweepParameter, bool] | None = None,
+                 ranges: Mapping[SweepParameter, tuple[float, float]] | None = None,
                  ) -> tuple[PlantSample, ...]:
     """Plan ``count`` perturbed plants within ±spread of the defaults.
 
@@ -181,6 +186,7 @@ def draw_samples(count: int, *, spread: float, seed: int, method: SamplingMethod
         seed: Seed of the sweep (>= 0).
         method: ``uniform`` or ``lhs``.
         parameters: Which parameters vary (default all); the others keep factor 1.
+        ranges: Factor ranges ``(lo, hi)`` replacing ±spread for some parameters.
 
     Raises:
         SweepError: on a bad count, spread or seed.
@@ -193,13 +199,65 @@ def draw_samples(count: int, *, spread: float, seed: int, method: SamplingMethod
         raise SweepError(msg)
     spread = check_spread(spread)
     chosen = parameters or {}
+    bounds = {info.parameter: (ranges or {}).get(info.parameter, (1.0 - spread, 1.0 + spread))
+              if chosen.get(info.parameter, True) else (1.0, 1.0) for info in PARAMETERS}
+    for parameter, (low, high) in bounds.items():
+        if not (math.isfinite(low) and math.isfinite(high) and 0.0 <= low <= high):
+            msg = f'factor range of {parameter.value} must be 0 <= lo <= hi, got [{low}, {high}]'
+            raise SweepError(msg)
     units = unit_samples(count, seed, SamplingMethod(method))
     samples = []
     for index in range(count):
-        factors = tuple(
-            (info.parameter.value,
-             1.0 + spread * (2.0 * float(units[index, column]) - 1.0)
-             if chosen.get(info.parameter, True) else 1.0)
-            for column, info in enumerate(PARAMETERS))
-        samples.append(PlantSample(index, factors))
+        factors = []
+        for column, info in enumerate(PARAMETERS):
+            low, high = bounds[info.parameter]
+            factors.append((info.parameter.value,
+                            low + (high - low) * float(units[index, column])))
+        samples.append(PlantSample(index, tuple(factors)))
     return tuple(samples)
+
+
+#: Ratios of parameters that act together, for the analysis: ``B_m/K_I`` is the motor's
+#: current per speed (what the nominal feed-forward ``u_eq`` and the dither ``d`` must
+#: supply at speed), ``J_m/K_I`` its current per acceleration. Name → (numerator, denominator).
+DERIVED: dict[str, tuple[SweepParameter, SweepParameter]] = {
+    'B_m/K_I': (SweepParameter.B_M, SweepParameter.K_I),
+    'J_m/K_I': (SweepParameter.J_M, SweepParameter.K_I),
+}
+
+
+def analysis_factors(factors: tuple[tuple[str, float], ...]) -> dict[str, float]:
+    """The factors of a sample plus the :data:`DERIVED` ratios (relative to nominal)."""
+    values = {info.parameter.value: 1.0 for info in PARAMETERS}
+    values.update(dict(factors))
+    for name, (numerator, denominator) in DERIVED.items():
+        values[name] = values[numerator.value] / values[denominator.value]
+    return values
+
+
+#: Sweep parameters the sliding mode design has bounds for (``bounds.*`` of the params file).
+DESIGN_BOUND_KEYS: dict[SweepParameter, str] = {
+    SweepParameter.J_M: 'inertia_kg_m2',
+    SweepParameter.B_M: 'damping_nm_s_per_rad',
+    SweepParameter.K_I: 'torque_constant_nm_per_a',
+    SweepParameter.R_M: 'resistance_ohm',
+    SweepParameter.L_M: 'inductance_h',
+}
+
+
+def design_bounds_ranges(bounds: PlantBounds) -> dict[SweepParameter, tuple[float, float]]:
+    """Factor ranges of the parameters the design knows, from its bounds.
+
+    J_m, B_m, K_I, R_m and L_m span their intervals; the motor's Coulomb friction (a magnitude
+    in the plant) spans ``[0, max |T_f|]`` of the signed friction bound.
+    """
+    ranges = {}
+    for parameter, name in DESIGN_BOUND_KEYS.items():
+        interval = getattr(bounds, name)
+        nominal = PARAMETER_INFO[parameter].nominal
+        ranges[parameter] = (interval.lower / nominal, interval.upper / nominal)
+    friction = bounds.friction_nm
+    largest = max(abs(friction.lower), abs(friction.upper))
+    ranges[SweepParameter.MOTOR_FRICTION] = (
+        0.0, largest / PARAMETER_INFO[SweepParameter.MOTOR_FRICTION].nominal)
+    return ranges
