@@ -9,8 +9,11 @@ from rosbags.interfaces import QosDurability, QosHistory, QosReliability, QosTim
 
 from dlr_hand_control.bag_player import PlayerConfigError, parse_remaps, publisher_qos
 from dlr_hand_control.bag_recorder import subscription_qos, to_bag_qos
-from dlr_hand_control.ros_common import LATCHED_QOS, STATE_QOS
 
+STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 BEST_EFFORT = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 

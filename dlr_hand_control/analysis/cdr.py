@@ -55,7 +55,7 @@ class _Cursor:
         if self.pos + 4 > len(self.data):
             msg = 'message ends inside a uint32'
             raise CdrError(msg)
-        (value,) = struct.unpack_from('<I', self.data, self.pos)
+        value: int = struct.unpack_from('<I', self.data, self.pos)[0]
         if check:
             self.checks.append((self.pos, 4))
         self.pos += 4
@@ -160,16 +160,15 @@ def trajectory_layout(data: bytes) -> TrajectoryLayout:
     if points == 0:
         msg = 'JointTrajectory without points'
         raise CdrError(msg)
-    fields: tuple[tuple[int, int], ...] = ()
-    time_from_start = 0
     for _ in range(points):
-        fields = (cursor.doubles(), cursor.doubles(), cursor.doubles(), cursor.doubles())
+        positions, velocities = cursor.doubles(), cursor.doubles()
+        accelerations, effort = cursor.doubles(), cursor.doubles()
         time_from_start = cursor.time()
     if cursor.pos != len(data):
         msg = f'JointTrajectory of {len(data)} bytes has trailing bytes'
         raise CdrError(msg)
-    return TrajectoryLayout(len(data), stamp, names, *fields, time_from_start,
-                            tuple(cursor.checks))
+    return TrajectoryLayout(len(data), stamp, names, positions, velocities, accelerations,
+                            effort, time_from_start, tuple(cursor.checks))
 
 
 class JointStateGroup(NamedTuple):
@@ -205,7 +204,8 @@ def _rows(block: MessageBlock, index: np.ndarray, length: int) -> np.ndarray:
     """The payloads ``index`` of a block, all ``length`` bytes long, as a (n, length) matrix."""
     # A zero-copy window view of the buffer; indexing its first axis copies whole rows.
     windows = np.lib.stride_tricks.sliding_window_view(block.buffer, length)
-    return windows[block.offsets[index]]
+    rows: np.ndarray = windows[block.offsets[index]]
+    return rows
 
 
 def _stamps(rows: np.ndarray, offset: int) -> np.ndarray:
@@ -261,7 +261,8 @@ class _LayoutCache(Generic[_L]):
         _, reference, free, first, last = self._entry(layout)
         if first == last:
             return np.ones(rows.shape[0], dtype=bool)
-        return ((rows[:, first:last] == reference) | free).all(axis=1)
+        same: np.ndarray = ((rows[:, first:last] == reference) | free).all(axis=1)
+        return same
 
     def find(self, row: np.ndarray, length: int) -> _L | None:
         """A cached layout of this length whose checked bytes ``row`` has, if any."""

@@ -187,7 +187,8 @@ def _log_to_stamp(groups: Sequence[JointStateGroup]) -> Callable[[np.ndarray], n
     log, stamp = log[order].astype(np.float64), stamp[order].astype(np.float64)
 
     def to_stamp(values: np.ndarray) -> np.ndarray:
-        return np.interp(values.astype(np.float64), log, stamp).astype(np.int64)
+        mapped: np.ndarray = np.interp(values.astype(np.float64), log, stamp).astype(np.int64)
+        return mapped
 
     return to_stamp
 
@@ -274,8 +275,8 @@ def load_hand_data(
         if absent:
             problems.append(f'no data for joint(s) {", ".join(absent)}')
     analysed = _joint_order([n for n in names if n not in DIP_NAMES])
-    starts = [int(t.t_ns[0]) for t in (*joint_states.values(), *controller.values())
-              if t.t_ns.size]
+    times = [t.t_ns for t in joint_states.values()] + [t.t_ns for t in controller.values()]
+    starts = [int(t[0]) for t in times if t.size]
     return HandData(
         path=path,
         joints=analysed,

@@ -8,7 +8,7 @@ in seconds from the recording's origin. Long recordings are thinned to at most
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -23,7 +23,7 @@ MAX_POINTS = 20_000
 DEFAULT_JOINT = 'index_pip'
 
 
-def _pyplot():  # type: ignore[no-untyped-def]
+def _pyplot() -> Any:
     import matplotlib
 
     matplotlib.use('Agg')
@@ -120,7 +120,7 @@ def write_plots(data: HandData, out_dir: Path | str, *, joint: str | None = None
             ax.grid(True, alpha=0.3)
             written.append(_save(fig, out / 'fig7b_position.png', dpi))
 
-        if js is not None and t_s is not None:
+        if js is not None and t_s is not None and theta_deg is not None:
             fig, ax = plt.subplots(figsize=(8, 4.5))
             ax.plot(*_thin(t_s, js.effort * NMM_PER_NM), lw=0.8, label='joint torque τ')
             if ctl is not None:
@@ -162,24 +162,24 @@ def write_plots(data: HandData, out_dir: Path | str, *, joint: str | None = None
         fig, axes = plt.subplots(rows, columns, figsize=(4 * columns, 2.6 * rows),
                                  squeeze=False, sharex=True)
         for index, joint_name in enumerate(joints):
-            ax: Axes = axes[index // columns][index % columns]
+            panel: Axes = axes[index // columns][index % columns]
             track = data.joint_states[joint_name]
             t_s = (track.t_ns - t0) / 1e9
-            ax.plot(*_thin(t_s, np.rad2deg(track.position)), lw=0.7, label='joint angle')
+            panel.plot(*_thin(t_s, np.rad2deg(track.position)), lw=0.7, label='joint angle')
             ctl = data.controller.get(joint_name)
             if ctl is not None:
-                ax.plot(*_thin((ctl.t_ns - t0) / 1e9, np.rad2deg(ctl.theta_d_rad)), lw=0.7,
+                panel.plot(*_thin((ctl.t_ns - t0) / 1e9, np.rad2deg(ctl.theta_d_rad)), lw=0.7,
                         ls='--', label='θ_d')
                 for a, b in _contact_spans((ctl.t_ns - t0) / 1e9, ctl.mode):
-                    ax.axvspan(a, b, color='0.88', zorder=0)
-            ax.set_title(joint_name, fontsize=9)
-            ax.set_ylabel('angle [deg]', fontsize=8)
-            ax.tick_params(labelsize=7)
-            ax.grid(True, alpha=0.3)
+                    panel.axvspan(a, b, color='0.88', zorder=0)
+            panel.set_title(joint_name, fontsize=9)
+            panel.set_ylabel('angle [deg]', fontsize=8)
+            panel.tick_params(labelsize=7)
+            panel.grid(True, alpha=0.3)
         for index in range(len(joints), rows * columns):
             axes[index // columns][index % columns].axis('off')
-        for ax in axes[-1]:
-            ax.set_xlabel('time [s]', fontsize=8)
+        for panel in axes[-1]:
+            panel.set_xlabel('time [s]', fontsize=8)
         axes[0][0].legend(fontsize=7, loc='best')
         fig.suptitle('all joints: angle and reference (shaded: contact mode)')
         written.append(_save(fig, out / 'overview.png', dpi))

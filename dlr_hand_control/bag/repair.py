@@ -258,7 +258,7 @@ class _Salvage:
                         channel.topic, channel.message_encoding,
                         new_schema.get(channel.schema_id, 0), dict(channel.metadata))
                     self.content.add_channel(channel, schema)
-            writer.finish()
+            writer.finish()  # type: ignore[no-untyped-call]
         for topic, stamps in times.items():
             self.content.add_messages(topic, len(stamps), min(stamps), max(stamps))
 

@@ -103,11 +103,13 @@ def _u64(buffer: np.ndarray, index: np.ndarray) -> np.ndarray:
     if not index.size:
         return np.zeros(0, dtype=np.int64)
     raw = buffer[index[:, None] + np.arange(8)]
-    return raw.view('<u8').reshape(-1).astype(np.int64)
+    values: np.ndarray = raw.view('<u8').reshape(-1).astype(np.int64)
+    return values
 
 
 def _u16(buffer: np.ndarray, index: np.ndarray) -> np.ndarray:
-    return buffer[index].astype(np.int64) | (buffer[index + 1].astype(np.int64) << 8)
+    values: np.ndarray = buffer[index].astype(np.int64) | (buffer[index + 1].astype(np.int64) << 8)
+    return values
 
 
 def _read_string(data: bytes | memoryview, pos: int) -> tuple[str, int]:
@@ -127,7 +129,7 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
 
         return zstd.decompress(data)
     if compression == 'lz4':
-        import lz4.frame
+        import lz4.frame  # type: ignore[import-untyped]
 
         return bytes(lz4.frame.decompress(data))
     msg = f'unsupported chunk compression {compression!r}'

@@ -274,7 +274,7 @@ class BagWriter:
             return self._storage
 
         # An instance attribute shadows the class-level plugin table of rosbags' Writer.
-        writer.STORAGE_PLUGINS = {StoragePlugin.MCAP: make_storage}  # type: ignore[misc,dict-item]
+        writer.STORAGE_PLUGINS = {StoragePlugin.MCAP: make_storage}  # type: ignore[dict-item]
         if options.compression == ChunkCompression.ZSTD:
             writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         for key, value in self._custom_data.items():
