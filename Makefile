@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test lint typecheck pytest demo bench clean
+.PHONY: venv test lint typecheck pytest demo clean
 
 venv: $(STAMP)
 
@@ -26,15 +26,9 @@ pytest: venv
 
 test: lint typecheck pytest
 
-# Until the full teleoperation demo lands, the demo is the plant characterisation and the
-# paper's four Fig. 7 experiments, run offline.
+# The main job: the teleoperated hand, recorded and analysed (see README.md).
 demo: venv
-	$(BIN)/dlr-hand plant-report
-	for experiment in fig7a fig7b fig7c fig7d; do \
-		$(BIN)/dlr-hand experiment $$experiment --offline || exit 1; done
-
-bench: venv
-	$(BIN)/python -m bench
+	$(BIN)/dlr-hand demo
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache .mypy_cache .ruff_cache
