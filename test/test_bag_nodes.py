@@ -118,7 +118,11 @@ def recorder_args(bag: Path, *extra: str) -> list[str]:
 
 
 def test_recorder_loses_nothing_at_1khz_on_five_topics(ros_harness: RosHarness) -> None:
+    from diagnostic_msgs.msg import DiagnosticArray
+    from ros_helpers import diagnostic_values
+
     bag = ros_harness.tmp_path / 'run'
+    diagnostics = ros_harness.collect('/diagnostics', DiagnosticArray)
     recorder = ros_harness.start_node('recorder', 'bag_recorder', *recorder_args(bag))
     publisher = run_publisher(ros_harness, 3.0, 1000.0)
     ros_harness.wait_for('publishing', lambda: 'progress 500' in ros_harness.log('publisher'),
@@ -128,7 +132,24 @@ def test_recorder_loses_nothing_at_1khz_on_five_topics(ros_harness: RosHarness) 
                          30.0)
     cpu = (cpu_seconds(recorder.pid) - cpu_start) / (time.monotonic() - wall_start)
     result = publisher_result(ros_harness, publisher, 30.0)
-    assert ros_harness.stop('recorder') == 0, ros_harness.logs()
+
+    def status() -> dict[str, object] | None:
+        for message in reversed(diagnostics.messages):
+            values = diagnostic_values(message, 'bag_recorder: bag_recorder')
+            if values is not None:
+                return values
+        return None
+
+    ros_harness.wait_for('a diagnostics status after the run',
+                         lambda: (s := status()) is not None
+                         and str(s.get('/hand/joint_states', '')).startswith('received 3000,'))
+    values = status()
+    assert values is not None
+    assert values['level'] == 0
+    assert values['message_lost events'] == '0'
+    assert values['/hand/joint_states'].startswith('received 3000, written 3000, lost 0')
+    recorder.send_signal(signal.SIGTERM)  # SIGTERM finalises the bag like SIGINT
+    assert recorder.wait(30) == 0, ros_harness.logs()
     summary = ros_harness.log('recorder').strip().splitlines()[-1]
     print(f'recorder CPU at 5 x 1 kHz: {100 * cpu:.0f} % of a core; {summary}')
     sent = result['sent']
@@ -162,6 +183,8 @@ def test_sigkill_then_bag_repair_recovers_up_to_a_second_before(
     assert cli.main(['bag-repair', str(bag)]) == 0
     assert 'rebuilt' in capsys.readouterr().out
     info = read_info(bag)
+    print(f'recorder SIGKILL: last recovered message {(kill_ns - info.end_ns) / 1e9:.3f} s '
+          'before the kill')
     assert kill_ns - info.end_ns <= 1_000_000_000, (
         f'{(kill_ns - info.end_ns) / 1e9:.3f} s lost before the kill')
     for topic, sequence in mcap_sequences(bag).items():

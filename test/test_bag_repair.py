@@ -123,6 +123,8 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path: Path, split_s: float) -
     info = read_info(bag)
     assert {n: t.message_count for n, t in info.topics.items()} == report.topics
     assert set(report.topics) == set(TOPICS)
+    print(f'writer SIGKILL: last recovered message {(kill_ns - report.end_ns) / 1e9:.3f} s '
+          'before the kill')
     assert kill_ns - report.end_ns <= 1_000_000_000, 'more than 1 s lost before the kill'
     for topic in TOPICS:
         sequence = sequence_numbers(bag, topic)
