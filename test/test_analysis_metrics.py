@@ -69,10 +69,11 @@ def test_first_order_step_settling_and_no_overshoot() -> None:
     t = np.arange(0, 2.0, dt)
     theta = np.where(t >= 0.5, target * (1 - np.exp(-(t - 0.5) / lag)), 0.0)
     (step,) = step_metrics(t, theta, np.array([0.0, 0.5]), np.array([0.0, target]),
-                           settle_band_deg=0.2)
+                           settle_band_deg=0.2, ref_duration_s=np.array([0.0, 0.1]))
     # |θ − target| = 20°·exp(−t/lag) ≤ 0.2°  <=>  t ≥ lag·ln(100), first sample after that
     expected = np.ceil(lag * np.log(100.0) / dt) * dt
     assert step.settling_time_s == pytest.approx(expected, abs=1e-9)
+    assert step.settling_after_end_s == pytest.approx(expected - 0.1, abs=1e-9)
     assert step.overshoot_deg == 0.0
     assert step.to_deg == pytest.approx(20.0)
     assert step.final_error_deg == pytest.approx(0.0, abs=1e-9)
@@ -237,3 +238,29 @@ def test_cli_analyze_json_and_errors(synthetic_bag: tuple[Path, object], tmp_pat
     assert 'does not exist' in capsys.readouterr().err
     with pytest.raises(BagMissingError):
         load_hand_data(tmp_path / 'missing')
+
+
+@pytest.mark.parametrize('experiment', ['fig7b', 'fig7d'])
+def test_analysis_of_an_offline_experiment_agrees_with_its_own_metrics(
+        experiment: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The producer side (dlr-hand experiment --bag) and the analysis share the encoding."""
+    bag = tmp_path / experiment
+    cli.main(['experiment', experiment, '--offline', '--bag', str(bag), '--json'])
+    own = json.loads(capsys.readouterr().out.strip().splitlines()[-1])['metrics']
+    joint = analyze(load_hand_data(bag, joints=['index_pip'])).joint('index_pip')
+    if experiment == 'fig7b':
+        (step,) = joint.steps
+        assert step.to_deg == pytest.approx(20.0)
+        assert step.overshoot_deg == pytest.approx(own['overshoot_deg'], abs=1e-6)
+        assert step.final_error_deg == pytest.approx(own['final_error_deg'], abs=1e-3)
+        assert step.settling_after_end_s == pytest.approx(own['settle_after_reference_end_s'],
+                                                          abs=2e-3)
+        assert joint.mode_switches == ()
+    else:
+        switches = [(s.t_s, s.to_contact) for s in joint.mode_switches]
+        assert switches == [(pytest.approx(own['switch_to_contact_s'], abs=1e-6), True),
+                            (pytest.approx(own['switch_to_free_s'], abs=1e-6), False)]
+        assert joint.impedance is not None
+        assert joint.desired_impedance is not None
+        assert joint.impedance.k_nmm_per_rad == pytest.approx(
+            joint.desired_impedance.k_nmm_per_rad, rel=0.05)

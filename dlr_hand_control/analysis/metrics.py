@@ -12,7 +12,8 @@ Definitions (docs/bags.md has the same text):
   Over the hold: *overshoot* = the largest excursion of θ past the
   new target, in the step's direction (0 if none); *settling time* = time from the step until θ
   stays inside ±``settle_band_deg`` of the target for the rest of the hold (None if it never
-  does); *final error* = mean(θ − target) over the last 0.2 s of the hold.
+  does), also counted from the end of the reference trajectory (``time_from_start``);
+  *final error* = mean(θ − target) over the last 0.2 s of the hold.
 * **Mode switches**: every change of the controller's mode, with its time and direction.
 * **Contact torque tracking error** e_τ = τ_d − τ (joint torque sensor) in contact mode: RMS, max.
 * **Chattering**: mode switches per second and sign changes of s per second (zeros ignored).
@@ -50,6 +51,10 @@ class StepMetrics(NamedTuple):
     overshoot_percent: float
     settling_time_s: float | None
     final_error_deg: float | None
+    trajectory_s: float = 0.0
+    """The step's ``time_from_start``: how long the reference takes to reach the target."""
+    settling_after_end_s: float | None = None
+    """Settling time counted from the end of the reference trajectory (0 if earlier)."""
 
 
 class ModeSwitch(NamedTuple):
@@ -145,6 +150,7 @@ def step_metrics(
     settle_band_deg: float = 0.2,
     final_window_s: float = 0.2,
     interruptions_s: np.ndarray | None = None,
+    ref_duration_s: np.ndarray | None = None,
 ) -> tuple[StepMetrics, ...]:
     """Steps of a reference target track and the joint's response to each (see module doc).
 
@@ -157,8 +163,12 @@ def step_metrics(
         final_window_s: Window at the end of the hold for the final error [s].
         interruptions_s: Times that end a hold early (e.g. switches into contact: a step
             response is judged in free motion only).
+        ref_duration_s: Per reference sample its ``time_from_start`` [s] (for the settling
+            time after the reference trajectory ends).
     """
     finite = np.isfinite(ref_rad)
+    durations = (np.zeros(ref_rad.shape) if ref_duration_s is None
+                 else np.asarray(ref_duration_s, dtype=np.float64))[finite]
     ref_t_s, ref_rad = ref_t_s[finite], ref_rad[finite]
     if ref_rad.size < 2 or not t_s.size:
         return ()
@@ -189,6 +199,7 @@ def step_metrics(
         else:
             settling = None
         tail = tw >= tw[-1] - final_window_s
+        trajectory = float(durations[index])
         steps.append(StepMetrics(
             t_s=float(start),
             from_deg=float(np.rad2deg(before)),
@@ -197,6 +208,8 @@ def step_metrics(
             overshoot_percent=float(100.0 * overshoot / abs(target - before)),
             settling_time_s=settling,
             final_error_deg=float(np.rad2deg(np.mean(xw[tail] - target))),
+            trajectory_s=trajectory,
+            settling_after_end_s=None if settling is None else max(0.0, settling - trajectory),
         ))
     return tuple(steps)
 

@@ -222,7 +222,8 @@ def analyze_joint(data: HandData, joint: str, options: AnalysisOptions) -> Joint
                              step_min_deg=options.step_min_deg,
                              step_hold_s=options.step_hold_s,
                              settle_band_deg=options.settle_band_deg,
-                             interruptions_s=contact_starts)
+                             interruptions_s=contact_starts,
+                             ref_duration_s=ref.time_from_start_ns / 1e9)
     elif js is not None:
         notes.append('no /hand/reference for this joint: steps not evaluated')
 
