@@ -34,7 +34,6 @@ from typing import TYPE_CHECKING, Any
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
-from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks, UnsupportedEventTypeError
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
@@ -64,6 +63,7 @@ from dlr_hand_control.ros_common import (
     WARN,
     DiagnosticsPublisher,
     diagnostic_status,
+    steady_clock,
     strip_ros_args,
 )
 
@@ -311,12 +311,12 @@ class BagRecorderNode(Node):
         self.finished = False
         self.exit_code = 0
         self._use_sim_time = bool(self.get_parameter('use_sim_time').value)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        steady = steady_clock()  # timers keep running while simulation time stands still
         self._discovery_timer = self.create_timer(self._discovery_period_s, self._discover,
                                                   clock=steady)
         self._watch_timer = self.create_timer(0.2, self._watch, clock=steady)
         self._diagnostics = DiagnosticsPublisher(self, self._collect_diagnostics,
-                                                 rate_hz=self._diagnostics_rate_hz)
+                                                 rate_hz=self._diagnostics_rate_hz, clock=steady)
         self.get_logger().info(f'recording into {self.output} (topics: {self._selection()})')
         self._discover()
 
