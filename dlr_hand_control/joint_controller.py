@@ -52,6 +52,7 @@ from dlr_hand_control.controller_state import FIELDS, state_names
 from dlr_hand_control.errors import ConfigError
 from dlr_hand_control.joint_io import (
     NameIndex,
+    ReferenceUpdate,
     Rejected,
     Rejection,
     gather_state,
@@ -357,14 +358,26 @@ class JointControllerNode(Node):
         previous_ns = self._last_stamp_ns
         self._last_stamp_ns = stamp_ns
         self._last_state_wall_s = time.monotonic()
+        backwards = previous_ns is not None and stamp_ns < previous_ns
+        if backwards:  # a new time base (hand_sim restarted in lockstep): start over
+            self._epoch_ns = None
         now_s = self._time_s(stamp_ns)
-        gap = (previous_ns is None or stamp_ns < previous_ns
-               or stamp_ns - previous_ns > self._state_timeout_ns)
-        if gap or self._restart_pending or self._state is None or self._trajectory is None:
-            if previous_ns is not None and gap:
+        gap = (previous_ns is not None and not backwards
+               and stamp_ns - previous_ns > self._state_timeout_ns)
+        if gap and not self._restart_pending and self._activity is Activity.ENABLED:
+            self._counts['state_gaps'] += 1
+            self.get_logger().info(
+                f'hand states resumed after {(stamp_ns - previous_ns) / 1e6:.0f} ms '  # type: ignore[operator]
+                'without: re-initialised from the measured state, continuing to the targets',
+                throttle_duration_sec=1.0)
+            self._resume(now_s, measurement)
+            dt_s = self._period_s
+        elif (gap or backwards or self._restart_pending or self._state is None
+              or self._trajectory is None):
+            if backwards:
                 self._counts['state_gaps'] += 1
-                self.get_logger().info('hand state stamps jumped: re-initialising from the '
-                                       'measured state')
+                self.get_logger().info('hand state stamps went back (hand_sim restarted?): '
+                                       're-initialising from the measured state')
             self._restart(now_s, measurement)
             dt_s = self._period_s
         else:
@@ -417,6 +430,37 @@ class JointControllerNode(Node):
             state = self._controller.initial_state(measurement, JointReference.hold(target))
         self._state = state
         self._trajectory = QuinticTrajectory.hold(target, now_s)
+
+    def _resume(self, now_s: float, measurement: ControllerInput) -> None:
+        """After a gap in the states: restart from the measurement, keep going to the goals.
+
+        The laws restart bumplessly from the measured state (their memories are stale); the
+        reference starts from the measured angle too and reaches each joint's goal (the end
+        of its segment) when the segment would have ended, or later if the reference bounds
+        require it. A controller starved for a while thus resumes its task instead of
+        dropping it.
+        """
+        old = self._trajectory
+        self._restart(now_s, measurement)
+        if old is None or self._trajectory is None:
+            return
+        end_s = old.start_s + old.duration_s
+        goal = evaluate(old, float(np.max(end_s)))  # every segment at its end
+        present = evaluate(self._trajectory, now_s)
+        mask = np.abs(goal.position_rad - present.position_rad) > 1e-9
+        if not mask.any():
+            return
+        update = ReferenceUpdate(mask, goal.position_rad, goal.velocity_rad_s,
+                                 goal.acceleration_rad_s2, old.effort_nm, 0.0)
+        durations = np.maximum(end_s - now_s, 0.0)
+        if self._enforce_bounds:
+            durations = feasible_duration_s(
+                present, update, durations, max_velocity_rad_s=self._max_velocity,
+                max_acceleration_rad_s2=self._max_acceleration, max_jerk_rad_s3=self._max_jerk)
+        target = present._replace(position_rad=goal.position_rad, velocity_rad_s=np.zeros_like(
+            goal.position_rad), acceleration_rad_s2=np.zeros_like(goal.position_rad),
+            effort_nm=old.effort_nm)
+        self._trajectory = retarget(self._trajectory, now_s, target, durations, mask=mask)
 
     def _start_due_references(self, now_ns: int, now_s: float) -> None:
         half_period_ns = self._period_ns // 2

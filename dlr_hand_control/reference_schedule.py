@@ -139,13 +139,13 @@ def remaining_duration_s(target: ScheduledTarget, now_ns: int, half_period_ns: i
 def feasible_duration_s(
     present: JointReference,
     update: ReferenceUpdate,
-    duration_s: float,
+    duration_s: float | FloatArray,
     *,
     max_velocity_rad_s: float,
     max_acceleration_rad_s2: float,
     max_jerk_rad_s3: float,
 ) -> FloatArray:
-    """Per joint, the shortest duration ≥ ``duration_s`` whose quintic respects the bounds.
+    """Per joint, the shortest duration ≥ ``duration_s`` (scalar or (n,)) within the bounds.
 
     The quintic from the present reference (position, speed, acceleration) to the target is
     sampled at :data:`PEAK_SAMPLES` points for each stretch factor in
@@ -158,8 +158,9 @@ def feasible_duration_s(
         (n,) durations [s].
     """
     count = update.mask.size
-    base = max(float(duration_s), MIN_DURATION_S)
-    durations: FloatArray = base * STRETCH_FACTORS[:, None] * np.ones((1, count))
+    base: FloatArray = np.maximum(np.broadcast_to(np.asarray(duration_s, dtype=np.float64),
+                                                  (count,)), MIN_DURATION_S)
+    durations: FloatArray = STRETCH_FACTORS[:, None] * base[None, :]
     shape = durations.shape
     def grid(values: FloatArray) -> FloatArray:
         out: FloatArray = np.broadcast_to(values, shape)

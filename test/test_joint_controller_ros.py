@@ -130,6 +130,34 @@ def wait_until_stamp(harness: RosHarness, collector: Any, stamp_ns: int, what: s
     harness.wait_for(what, lambda: latest_stamp(collector) >= stamp_ns, seconds)
 
 
+def wait_settled(harness: RosHarness, joints: Any, joint: str, target_rad: float, what: str,
+                 *, tolerance_deg: float = 0.2, hold_s: float = 0.2, seconds: float = 15.0
+                 ) -> None:
+    """Until ``joint`` has stayed within the tolerance for ``hold_s`` of state stamps."""
+    index = JOINT_NAMES.index(joint)
+    last_check = [0.0]
+
+    def settled() -> bool:
+        # Cheap: at most every 50 ms, over the newest messages only (the executor calls this
+        # after every message; a scan of the whole recording would starve the nodes).
+        now = time.monotonic()
+        if now - last_check[0] < 0.05 or len(joints.messages) < 2:
+            return False
+        last_check[0] = now
+        recent = joints.messages[-round(hold_s * 2000):]
+        newest = stamp_to_ns(recent[-1].header.stamp)
+        window = [msg.position[index] for msg in recent
+                  if stamp_to_ns(msg.header.stamp) >= newest - round(hold_s * 1e9)]
+        if stamp_to_ns(recent[0].header.stamp) > newest - round(hold_s * 1e9):
+            return False
+        return bool(np.all(np.abs(np.array(window) - target_rad) <= tolerance_deg * DEG))
+
+    start = time.monotonic()
+    harness.wait_for(f'{what}: {joint} within {tolerance_deg}° of {target_rad / DEG:g}° for '
+                     f'{hold_s} s', settled, seconds)
+    print(f'{what}: settled after {time.monotonic() - start:.2f} s (wall)')
+
+
 def latest_status(diagnostics: Any, name: str) -> dict[str, Any] | None:
     for msg in reversed(diagnostics.messages):
         values = diagnostic_values(msg, name)
@@ -210,11 +238,13 @@ def realtime_sim(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosHarnes
 
 def finish(harness: RosHarness, *names: str) -> None:
     """Stop controllers (SIGINT: clean exit 0, no traceback) and reset the hand."""
-    for name in names:
-        assert harness.stop(name) == 0, harness.log(name)
-        assert 'Traceback' not in harness.log(name), harness.log(name)
+    running = [name for name in names if harness.processes[name].poll() is None]
+    codes = {name: harness.stop(name) for name in names}
     harness.spin(0.1)
     harness.call(Trigger, '/hand_sim/reset', Trigger.Request())
+    for name in running:
+        assert codes[name] == 0, harness.log(name)
+        assert 'Traceback' not in harness.log(name), harness.log(name)
 
 
 @pytest.mark.usefixtures('realtime_sim')
@@ -247,48 +277,62 @@ def two_finger_kill_and_restart(harness: RosHarness) -> None:
     try:
         harness.wait_for('both controllers commanding', lambda: {
             msg.name[0] for msg in commands.messages[-50:]} >= {index[0], ring[0]}, 30.0)
-        # Both follow: a slow index move (about 2 A of viscous current) and a ring step.
-        start_ns = latest_stamp(joints)
+        # Both follow: a ring step and an index step; no timing is specified here, so they
+        # are judged on the outcome (a loaded machine may starve the realtime loop).
         send_reference(harness, harness.reference, {'ring_pip': 15.0 * DEG})
-        send_reference(harness, harness.reference, {'index_pip': 80.0 * DEG}, duration_s=3.0)
-        wait_until_stamp(harness, joints, start_ns + 1_500_000_000, 'ring at its target')
-        ring_now = column(joints, 'ring_pip')[-200:]
-        assert_within(ring_now, 15.0 * DEG, 0.2, 'ring_pip follows')
+        send_reference(harness, harness.reference, {'index_pip': 10.0 * DEG})
+        wait_settled(harness, joints, 'ring_pip', 15.0 * DEG, 'ring follows')
+        wait_settled(harness, joints, 'index_pip', 10.0 * DEG, 'index follows')
+        # Then a slow index move (about 2 A of viscous current, unsaturated), killed half way.
+        start_ns = latest_stamp(joints)
+        send_reference(harness, harness.reference, {'index_pip': 70.0 * DEG}, duration_s=4.0)
+        wait_until_stamp(harness, joints, start_ns + 2_000_000_000, 'the index move under way')
         index_current = abs(column(motors, 'index_pip', 'effort')[-1])
         print(f'index_pip current while moving: {index_current:.2f} A')
         assert index_current > 0.5
 
         # SIGKILL the index controller mid-move.
-        killed_ns = time.time_ns()
         harness.processes['index_controller'].send_signal(signal.SIGKILL)
         harness.processes['index_controller'].wait()
         send_reference(harness, harness.reference, {'ring_pip': 5.0 * DEG})
-        harness.spin(1.2)
+        wait_settled(harness, joints, 'ring_pip', 5.0 * DEG, 'ring after the kill')
         last_cmd_ns = max(stamp_to_ns(msg.header.stamp) for msg in commands.messages
                           if 'index_pip' in msg.name)
+        # hand_sim's own data tells when it got the last command: from the step after the
+        # receipt on, the current holds that command exactly (the live controller changed it
+        # every cycle), until the watchdog's 0 A; the current is "zero" below 1 % of the limit
+        # (it decays with the 0.14 ms electrical time constant).
         motor_stamps = stamps(motors)
-        current = np.abs(column(motors, 'index_pip', 'effort'))
-        after = motor_stamps > last_cmd_ns
-        zero = after & np.all(np.abs(np.stack([column(motors, j, 'effort') for j in index])
-                                     ) < 1e-3, axis=0)
-        assert zero.any(), 'index currents never reached zero'
-        zero_ns = int(motor_stamps[zero][0])
-        window = motor_stamps[(motor_stamps >= last_cmd_ns) & (motor_stamps <= zero_ns)]
-        lateness_ns = max(int(np.diff(window).max()) - 1_000_000, 0) if window.size > 1 else 0
-        delay_s = (zero_ns - last_cmd_ns) / 1e9
+        efforts = np.abs(np.stack([column(motors, j, 'effort') for j in index]))
+        zero = (motor_stamps > last_cmd_ns) & np.all(efforts < 0.05, axis=0)
+        assert zero.any(), ('index currents never reached zero', efforts[:, -5:],
+                            (motor_stamps[-1] - last_cmd_ns) / 1e6)
+        first_zero = int(np.argmax(zero))
+        zero_ns = int(motor_stamps[first_zero])
+        pip = column(motors, 'index_pip', 'effort')
+        held_a = pip[first_zero - 1]
+        last_command_a = next(msg.effort[2] for msg in commands.messages if 'index_pip' in msg.name
+                          and stamp_to_ns(msg.header.stamp) == last_cmd_ns)
+        # The held value identifies the last command only below the current limit (5 A).
+        assert abs(last_command_a) < 4.99 and abs(held_a - last_command_a) < 1e-3, (
+            last_command_a, held_a)
+        applied = first_zero - 1
+        while applied > 0 and abs(pip[applied - 1] - held_a) < 1e-4:
+            applied -= 1
+        received_before_ns = int(motor_stamps[applied - 1])  # the receipt came after this state
+        window = motor_stamps[applied - 1:first_zero + 1]
+        lateness_ns = max(int(np.diff(window).max()) - 1_000_000, 0)
+        delay_s = (zero_ns - received_before_ns) / 1e9
         limit_s = TIMEOUT_S + PERIOD_S + lateness_ns / 1e9
-        print(f'index current {current[after][0]:.2f} A at the last command; zero after '
-              f'{delay_s * 1e3:.1f} ms (limit command_timeout + one period = '
-              f'{(TIMEOUT_S + PERIOD_S) * 1e3:.0f} ms, + {lateness_ns / 1e6:.1f} ms of '
-              f'measured hand_sim timer lateness); kill to last command '
-              f'{(last_cmd_ns - killed_ns) / 1e6:.1f} ms')
-        assert delay_s <= limit_s
-        assert np.all(np.abs(np.stack([column(motors, j, 'effort') for j in index]))[
-            :, motor_stamps > zero_ns] < 1e-3), 'index current came back while dead'
+        print(f'index_pip held {held_a:.2f} A from the last command; below 0.05 A at most '
+              f'{delay_s * 1e3:.1f} ms after hand_sim received it ('
+              f'{(zero_ns - last_cmd_ns) / 1e6:.1f} ms after the state it answered); limit '
+              f'command_timeout + one period = {(TIMEOUT_S + PERIOD_S) * 1e3:.0f} ms, + '
+              f'{lateness_ns / 1e6:.1f} ms of measured hand_sim timer lateness in that window')
+        assert abs(held_a) > 0.5 and delay_s <= limit_s
+        assert np.all(efforts[:, motor_stamps > zero_ns] < 0.05), 'current came back while dead'
         # The other finger keeps working.
-        ring_stamps = stamps(joints)
-        ring_after = column(joints, 'ring_pip')[ring_stamps > zero_ns + 800_000_000]
-        assert_within(ring_after, 5.0 * DEG, 0.2, 'ring_pip after the kill')
+
 
         # Restart: the new controller starts from the measured state (no jump).
         rest_angles = {j: column(joints, j)[-1] for j in index}
