@@ -13,6 +13,8 @@ if TYPE_CHECKING:
 
 #: Bags larger than this [bytes] get a progress bar on stderr.
 PROGRESS_MIN_BYTES = 8_000_000
+#: Mode switches listed per joint in the text output.
+MAX_SWITCH_LINES = 10
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -140,11 +142,12 @@ def run_analyze(args: argparse.Namespace) -> int:
           f'{report.message_count / max(read_s, 1e-9):.0f} messages/s)')
     print(report.table())
     for joint in report.joints:
-        for switch in joint.mode_switches[:20]:
+        for switch in joint.mode_switches[:MAX_SWITCH_LINES]:
             to = 'contact' if switch.to_contact else 'free'
             print(f'  {joint.joint}: switch to {to} at {switch.t_s:.4f} s')
-        if len(joint.mode_switches) > 20:
-            print(f'  {joint.joint}: ... {len(joint.mode_switches) - 20} more switches')
+        if len(joint.mode_switches) > MAX_SWITCH_LINES:
+            print(f'  {joint.joint}: ... {len(joint.mode_switches) - MAX_SWITCH_LINES} more '
+                  'switches (all of them are in --json)')
     plots: list[str] = []
     if args.plots is not None:
         plots = [str(p) for p in write_plots(data, args.plots, joint=args.plot_joint)]
