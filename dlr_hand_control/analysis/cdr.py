@@ -176,7 +176,7 @@ class JointStateGroup(NamedTuple):
 
     ``position``/``velocity``/``effort`` are ``(messages, len(names))`` arrays in the message's
     units (rad, rad/s, N·m or A as the topic defines); an array the messages leave empty is
-    NaN.
+    NaN (a read-only broadcast view when no message of the group filled it).
     """
 
     names: tuple[str, ...]
@@ -215,10 +215,17 @@ def _stamps(rows: np.ndarray, offset: int) -> np.ndarray:
     return sec * 1_000_000_000 + nanosec
 
 
-def _doubles(rows: np.ndarray, field: tuple[int, int], width: int) -> np.ndarray:
+class _Absent(NamedTuple):
+    """An array the messages left empty: ``rows`` rows of NaN, allocated only if needed."""
+
+    rows: int
+    width: int
+
+
+def _doubles(rows: np.ndarray, field: tuple[int, int], width: int) -> np.ndarray | _Absent:
     offset, count = field
     if count == 0:
-        return np.full((rows.shape[0], width), np.nan)
+        return _Absent(rows.shape[0], width)
     if count != width:
         msg = f'array of {count} values for {width} names'
         raise CdrError(msg)
@@ -231,7 +238,8 @@ def _in_order(key: np.ndarray, columns: Sequence[np.ndarray]) -> list[np.ndarray
     if key.size < 2 or bool(np.all(key[1:] >= key[:-1])):
         return list(columns)
     order = np.argsort(key, kind='stable')
-    return [c[order] for c in columns]
+    # An all-NaN broadcast column (stride 0) is the same in any order.
+    return [c if c.ndim and c.strides[0] == 0 else c[order] for c in columns]
 
 
 class _LayoutCache(Generic[_L]):
@@ -277,14 +285,30 @@ class _GroupBuilder:
     """Collects decoded column blocks per name tuple."""
 
     def __init__(self) -> None:
-        self.parts: dict[tuple[str, ...], list[tuple[np.ndarray, ...]]] = {}
+        self.parts: dict[tuple[str, ...], list[tuple[np.ndarray | _Absent, ...]]] = {}
 
-    def add(self, names: tuple[str, ...], *columns: np.ndarray) -> None:
+    def add(self, names: tuple[str, ...], *columns: np.ndarray | _Absent) -> None:
         self.parts.setdefault(names, []).append(columns)
 
     def concatenated(self) -> dict[tuple[str, ...], list[np.ndarray]]:
-        return {names: [np.concatenate(c) for c in zip(*parts, strict=True)]
-                for names, parts in self.parts.items()}
+        """The columns joined per name tuple; the parts are released as they are joined."""
+        out = {}
+        while self.parts:
+            names, parts = self.parts.popitem()
+            columns = list(zip(*parts, strict=True))
+            del parts
+            out[names] = [_join(c) for c in columns]
+        return out
+
+
+def _join(parts: Sequence[np.ndarray | _Absent]) -> np.ndarray:
+    """Concatenate column parts; all-absent parts become one read-only NaN view (no memory)."""
+    if all(isinstance(p, _Absent) for p in parts):
+        rows = sum(p.rows for p in parts if isinstance(p, _Absent))
+        width = next(p.width for p in parts if isinstance(p, _Absent))
+        return np.broadcast_to(np.float64(np.nan), (rows, width))
+    return np.concatenate([np.full((p.rows, p.width), np.nan) if isinstance(p, _Absent) else p
+                           for p in parts])
 
 
 class JointStateDecoder:
@@ -343,7 +367,10 @@ class JointStateDecoder:
             self.first_error = reason
 
     def groups(self) -> list[JointStateGroup]:
-        """The decoded messages, one group per distinct name tuple, in stamp order."""
+        """The decoded messages, one group per distinct name tuple, in stamp order.
+
+        Hands the data over: a second call returns only what was added since.
+        """
         out = []
         for names, columns in self._builder.concatenated().items():
             stamp, log, pos, vel, eff = _in_order(columns[0], columns)
@@ -402,7 +429,10 @@ class TrajectoryDecoder:
             self.first_error = reason
 
     def groups(self) -> list[TrajectoryGroup]:
-        """The decoded messages, one group per distinct joint-name tuple, in stamp order."""
+        """The decoded messages, one group per distinct joint-name tuple, in log-time order.
+
+        Hands the data over: a second call returns only what was added since.
+        """
         out = []
         for names, cols in self._builder.concatenated().items():
             stamp, log, pos, vel, acc, eff, tfs = _in_order(cols[1], cols)
