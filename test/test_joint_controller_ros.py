@@ -391,9 +391,9 @@ def loop_rate_with_one_and_four_controllers(harness: RosHarness) -> None:
             harness.wait_for(f'{label} commanding every joint', lambda c=commands: {
                 n for msg in c.messages[-200:] for n in msg.name} >= set(JOINT_NAMES), 30.0)
             harness.forget(commands)
-            harness.spin(1.0)  # settle after start-up
+            harness.spin(0.5)  # settle after start-up
             first = _loop_stats(harness, list(layout), 0.6)
-            second = _loop_stats(harness, list(layout), 3.0)
+            second = _loop_stats(harness, list(layout), 2.0)
             sim0, sim1 = first['hand_sim'], second['hand_sim']
             steps = int(sim1['steps']) - int(sim0['steps'])
             late = int(sim1['late_steps']) - int(sim0['late_steps'])
