@@ -32,7 +32,7 @@ joint_controller:
       load_torque_nm: [-0.02, 0.02]  # [N·m] chosen: τ_L at the joint in free motion (backlash impacts, contact before the switch)
     reference_bounds:
       velocity_rad_s: 1.0  # [rad/s] chosen: 57°/s, above the 50°/s of Fig. 7(d)
-      acceleration_rad_s2: 20.0  # [rad/s²] chosen: a 20° quintic in 0.3 s peaks at 13 rad/s²
+      acceleration_rad_s2: 80.0  # [rad/s²] chosen: glove points retargeted every 10 ms need ~50 rad/s²; the hand can do ~800
       jerk_rad_s3: 800.0  # [rad/s³] chosen: a 20° quintic in 0.3 s starts with 780 rad/s³
     smc:
       c1: 22500.0  # [1/s²] chosen: surface s = c1·e1 + c2·e2 + e3 with a double pole at 150 rad/s

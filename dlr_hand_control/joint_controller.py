@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import signal
 import sys
 import time
@@ -42,6 +43,7 @@ from dlr_hand_control.control.config import config_from_parameters
 from dlr_hand_control.control.controller import ControllerInput, ParallelController
 from dlr_hand_control.control.observer import ControlMode
 from dlr_hand_control.control.reference import (
+    MIN_DURATION_S,
     JointReference,
     QuinticTrajectory,
     evaluate,
@@ -478,12 +480,21 @@ class JointControllerNode(Node):
         if self._enforce_bounds:
             durations = feasible_duration_s(
                 present, update, duration_s, max_velocity_rad_s=self._max_velocity,
-                max_acceleration_rad_s2=self._max_acceleration, max_jerk_rad_s3=self._max_jerk)
+                max_acceleration_rad_s2=self._max_acceleration,
+                # Not the jerk: a quintic retargeted every glove period (10 ms) has end jerks of
+                # 1e4-1e5 rad/s³ even on a smooth motion; bounding them stretched every glove
+                # segment to ~80 ms and made the joint trail the glove by ~60 ms.
+                max_jerk_rad_s3=math.inf)
             if np.any(durations > duration_s * (1.0 + 1e-9)):
                 self._counts['stretched_references'] += 1
+        # A stretched segment must also arrive slower: keeping the sender's end speed over a
+        # longer segment makes the quintic run backwards in between to cover the short
+        # distance (a glove point 10 ms ahead at 2 rad/s, stretched to 0.3 s, dips to -5 rad/s).
+        scale = np.minimum(duration_s / np.maximum(durations, MIN_DURATION_S), 1.0)
         goal = present._replace(
-            position_rad=update.position_rad, velocity_rad_s=update.velocity_rad_s,
-            acceleration_rad_s2=update.acceleration_rad_s2, effort_nm=update.effort_nm)
+            position_rad=update.position_rad, velocity_rad_s=update.velocity_rad_s * scale,
+            acceleration_rad_s2=update.acceleration_rad_s2 * scale * scale,
+            effort_nm=update.effort_nm)
         self._trajectory = retarget(self._trajectory, now_s, goal, durations, mask=update.mask)
         self._counts['references_started'] += 1
 
@@ -640,7 +651,13 @@ def _spin_until_signal(args: Sequence[str]) -> int:
     node: JointControllerNode | None = None
     code = 0
     try:
-        node = JointControllerNode()
+        try:
+            node = JointControllerNode()
+        except ValueError as err:
+            # ConfigError/DesignError at start: one line naming the parameter and the rule. A
+            # ValueError later, while spinning, is a bug and keeps its traceback.
+            print(f'[FATAL] {err}', file=sys.stderr)
+            return 2
         # The EventsExecutor costs about half the CPU per cycle of the SingleThreadedExecutor
         # (measured: 550 vs 1090 µs per lockstep cycle for 12 joints); its spin() does not
         # return to Python on rclpy 7.1, spin_once() does (see ros_common._spin_events).
@@ -655,10 +672,6 @@ def _spin_until_signal(args: Sequence[str]) -> int:
                 break
     except ExternalShutdownException:
         pass
-    except ValueError as err:
-        # ConfigError/DesignError: one line naming the parameter and the rule.
-        print(f'[FATAL] {err}', file=sys.stderr)
-        code = 2
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
@@ -683,7 +696,18 @@ def main(args: Sequence[str] | None = None) -> int:
         epilog=('ROS arguments: --ros-args --params-file config/joint_controller.yaml '
                 '-r __node:=index_controller -p "joints:=[index_abd,index_mcp,index_pip]"'),
     )
-    parser.parse_args(strip_ros_args(argv[1:]))
+    parser.add_argument('--realtime-priority', type=int, default=0, metavar='N',
+                        help='run under SCHED_FIFO with priority N (1-99; needs root or '
+                             'CAP_SYS_NICE, else a warning and normal scheduling): keeps the '
+                             'controller answering on time on a loaded machine. Default 0')
+    options = parser.parse_args(strip_ros_args(argv[1:]))
+    if options.realtime_priority > 0:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO,
+                                  os.sched_param(min(options.realtime_priority, 99)))
+        except (OSError, AttributeError) as err:
+            print(f'joint_controller: cannot use SCHED_FIFO priority {options.realtime_priority}'
+                  f' ({err}); normal scheduling', file=sys.stderr, flush=True)
     return _spin_until_signal(argv)
 
 

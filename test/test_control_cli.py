@@ -31,7 +31,7 @@ def test_design_smc_prints_gains_and_margins_with_json_last(capsys):
 
 
 def test_per_joint_overrides_get_their_own_design(tmp_path, capsys):
-    path = _write(tmp_path, {'joints': {'index_pip': {'smc': {'c1': 10000.0, 'c2': 200.0}}}})
+    path = _write(tmp_path, {'overrides': {'index_pip': {'smc': {'c1': 10000.0, 'c2': 200.0}}}})
     assert main(['design-smc', '--config', str(path), '--json']) == 0
     report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     joints = {tuple(d['joints']): d['c1'] for d in report['designs']}

@@ -157,7 +157,7 @@ class ReferenceBounds:
     """
 
     velocity_rad_s: float = 1.0
-    acceleration_rad_s2: float = 20.0
+    acceleration_rad_s2: float = 80.0
     jerk_rad_s3: float = 800.0
 
     def __post_init__(self) -> None:

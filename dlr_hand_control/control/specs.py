@@ -96,8 +96,8 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     # Bounds of the reference (joint side) for the worst-case dither and the design report.
     _f('reference_bounds.velocity_rad_s', 1.0, 'rad/s', 0.0, 100.0,
        'chosen: 57°/s, above the 50°/s of Fig. 7(d)'),
-    _f('reference_bounds.acceleration_rad_s2', 20.0, 'rad/s²', 0.0, 1e5,
-       'chosen: a 20° quintic in 0.3 s peaks at 13 rad/s²'),
+    _f('reference_bounds.acceleration_rad_s2', 80.0, 'rad/s²', 0.0, 1e5,
+       'chosen: glove points retargeted every 10 ms need ~50 rad/s²; the hand can do ~800'),
     _f('reference_bounds.jerk_rad_s3', 800.0, 'rad/s³', 0.0, 1e7,
        'chosen: a 20° quintic in 0.3 s starts with 780 rad/s³'),
     # Sliding mode position control, eqs (8)-(18), on the motor side.

@@ -1,0 +1,107 @@
+"""Glove → bridge → controller → hand, end to end over ROS (issue 5).
+
+hand_sim (lockstep, no obstacles), one joint_controller for all 12 joints, glove_bridge and
+glove_publisher run as processes, every node on sim time. The test records the references the
+bridge publishes and the joint angles the hand reports, and compares them on the hand's stamps.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from dlr_hand_sim.plant.joints import JOINT_NAMES
+
+pytestmark = pytest.mark.ros
+
+POWER_GRASP_S = 5.0  # open 0.5 s, close 1.2 s + 0.3 s, hold 1.5 s, release 1.2 s + 0.3 s
+
+
+def _stamp_s(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def _start_suite(harness, *glove_args: str) -> None:
+    sim_time = ['-p', 'use_sim_time:=true']
+    harness.start_node('hand_sim', 'hand_sim', '--ros-args', '--params-file',
+                       'config/hand_sim.yaml', '-p', 'sim_mode:=lockstep')
+    harness.start_node('joint_controller', 'joint_controller', '--ros-args', '--params-file',
+                       'config/joint_controller.yaml', *sim_time)
+    harness.start_node('glove_bridge', 'glove_bridge', '--ros-args', '--params-file',
+                       'config/glove_bridge.yaml', *sim_time)
+    harness.start_node('glove_publisher', 'glove_publisher', '--ros-args', '--params-file',
+                       'config/glove_publisher.yaml', *sim_time, *glove_args)
+
+
+def _tracking(references, states, *, after_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per joint: RMS and max |joint − reference| [deg] over states later than ``after_s``."""
+    ref_t = np.array([_stamp_s(m) for m in references])
+    order = list(references[0].joint_names)
+    ref_pos = np.array([[m.points[0].positions[order.index(j)] for j in JOINT_NAMES]
+                        for m in references])
+    state_t = np.array([_stamp_s(m) for m in states])
+    index = [list(states[0].name).index(j) for j in JOINT_NAMES]
+    joint_pos = np.array([[m.position[i] for i in index] for m in states])
+    keep = (state_t >= ref_t[0] + after_s) & (state_t <= ref_t[-1])
+    # The reference that was last published at or before each state (zero-order hold).
+    held = ref_pos[np.searchsorted(ref_t, state_t[keep], side='right') - 1]
+    error_deg = np.degrees(np.abs(joint_pos[keep] - held))
+    return np.sqrt(np.mean(error_deg ** 2, axis=0)), error_deg.max(axis=0)
+
+
+def test_hand_follows_a_power_grasp_from_the_glove(ros_harness):
+    harness = ros_harness
+    references = harness.collect('/hand/reference', JointTrajectory)
+    states = harness.collect('/hand/joint_states', JointState)
+    _start_suite(harness, '-p', 'motion:=power_grasp', '-p', 'loop:=false')
+    harness.wait_for('the glove grasp to play', lambda: bool(references.messages) and (
+        _stamp_s(references.messages[-1]) - _stamp_s(references.messages[0])
+        > POWER_GRASP_S - 0.2), seconds=240)
+    assert len(states.messages) > 1000
+    rms_deg, max_deg = _tracking(references.messages, states.messages, after_s=0.5)
+    span = np.degrees(np.ptp([m.points[0].positions for m in references.messages], axis=0))
+    assert span.max() > 60.0  # a real fist, not a hand at rest
+    # The controllers reach each glove point with a quintic over the glove period (10 ms), so
+    # the joint trails the latest point by up to one period of motion (≈1° at 2 rad/s).
+    assert rms_deg.max() <= 1.0, dict(zip(JOINT_NAMES, rms_deg.round(3), strict=True))
+    assert max_deg.max() <= 3.0, dict(zip(JOINT_NAMES, max_deg.round(3), strict=True))
+
+
+def test_glove_loss_holds_and_bad_frames_do_not_move_the_hand(ros_harness):
+    harness = ros_harness
+    states = harness.collect('/hand/joint_states', JointState)
+    references = harness.collect('/hand/reference', JointTrajectory)
+    _start_suite(harness, '-p', 'motion:=open', '-p', 'loop:=false')
+    harness.wait_for('the hand to be driven', lambda: len(references.messages) > 50,
+                     seconds=240)
+    glove = harness.node.create_publisher(JointState, '/glove/joint_states', 10)
+    # The built-in glove stops after its motion: the bridge holds the last reference.
+    harness.stop('glove_publisher')
+    harness.spin(3.0)  # the bridge brakes to its last target and then holds it
+    held = len(references.messages)
+    hold_angles = np.array(states.messages[-1].position[:len(JOINT_NAMES)])
+    # Garbage frames of every kind: none may reach the hand.
+    from dlr_hand_control.glove.profile import load_profile
+
+    names = list(load_profile('config/glove_profiles/cyberglove_22.yaml').sensor_names)
+    bad = [JointState(name=names, position=[math.nan] * len(names)),
+           JointState(name=names[:-1], position=[1.0] * (len(names) - 1)),
+           JointState(name=[*names[:-1], 'sixth_finger'], position=[1.0] * len(names)),
+           JointState(name=names, position=[50.0] * len(names))]
+    for _ in range(20):
+        for msg in bad:
+            msg.header.stamp = harness.node.get_clock().now().to_msg()
+            glove.publish(msg)
+        harness.spin(0.05)
+    harness.spin(2.0)
+    later = np.array(states.messages[-1].position[:len(JOINT_NAMES)])
+    assert np.degrees(np.abs(later - hold_angles)).max() < 0.05
+    # While the glove is garbage, the bridge re-publishes only the held reference.
+    for msg in references.messages[held:]:
+        np.testing.assert_allclose(msg.points[0].positions,
+                                   references.messages[held - 1].points[0].positions,
+                                   atol=1e-9)
