@@ -132,13 +132,11 @@ def run(args: argparse.Namespace) -> int:
     try:
         outcome = run_sweep(spec, engine=engine, results_path=path, resume=args.resume,
                             progress=not args.no_progress)
-        description = outcome.engine
     except SweepError as err:
         print(f'dlr-hand sweep: {err}', file=sys.stderr)
         return 2
     finally:
         engine.close()
-    del description
     report = summarise_outcome(outcome)
     if outcome.resumed:
         print(f'resumed {path}: {outcome.resumed} runs were already there')

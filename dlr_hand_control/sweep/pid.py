@@ -20,7 +20,9 @@ the end of the run, on the *nominal* fig7b step (the real closed loop: plant, ba
 quantisation, 1 kHz), by Nelder–Mead in log-gain space, subject to a gain margin of 2 (6 dB)
 checked in the same simulation: with all gains doubled the nominal loop must not limit-cycle
 (peak-to-peak of θ over the last 0.3 s at most :data:`LIMIT_CYCLE_PP_DEG`). Without that
-constraint the ITAE optimum sits on the edge of the backlash limit cycle (K_p ≈ 150 A/rad).
+constraint the ITAE optimum sits on the edge of the limit cycle through the backlash and the
+link mode (K_p = 100 A/rad, K_d = 0.3 A·s/rad gives 0.0120 deg·s²; K_p = 135 A/rad there
+already limit-cycles).
 """
 
 from __future__ import annotations

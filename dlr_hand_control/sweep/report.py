@@ -10,7 +10,10 @@
   B_m/K_I, J_m/K_I of two that act together) whose factor best separates the failing plants
   from the passing ones: the Mann–Whitney AUC of the factor
   (failing vs passing), reported as separation ``|2·AUC − 1|`` (0 = no relation, 1 = a clean
-  threshold) and the side (high/low values) where the failures are.
+  threshold), the side (high/low values) where most failures are, and the open interval
+  around nominal that holds no failing plant (between the failing factors nearest to 1 on
+  each side, or the sampled extremes where a side has none;
+  other parameters vary at the same time, so it is what the sample shows, not a proof).
 """
 
 from __future__ import annotations
@@ -73,8 +76,8 @@ class Attribution:
     parameter: str
     separation: float
     side: str
-    factor_low: float
-    factor_high: float
+    clear_low: float
+    clear_high: float
 
 
 @dataclass(frozen=True)
@@ -154,10 +157,12 @@ def attribute(label: str, results: Sequence[SampleResult], passed: Sequence[bool
     if best is None:
         return Attribution(label, failing_count, len(results), '', 0.0, '', 1.0, 1.0)
     separation, name, auc = best
-    failing_factors = factors[name][~mask]
+    failing = factors[name][~mask]
+    below, above = failing[failing < 1.0], failing[failing >= 1.0]
     return Attribution(label, failing_count, len(results), name, separation,
-                       'high' if auc > 0.5 else 'low', float(failing_factors.min()),
-                       float(failing_factors.max()))
+                       'high' if auc > 0.5 else 'low',
+                       float(below.max()) if below.size else float(factors[name].min()),
+                       float(above.min()) if above.size else float(factors[name].max()))
 
 
 def _target_labels(results: Sequence[SampleResult]) -> list[tuple[str, str, str, float]]:
@@ -272,8 +277,8 @@ def format_report(report: SweepReport) -> str:
     for summary in report.controllers:
         for found in summary.attributions:
             if found.parameter and found.separation >= MIN_SEPARATION:
-                where = (f'{found.side} ({found.factor_low:.2f}-{found.factor_high:.2f}× '
-                         'nominal)')
+                where = (f'{found.side}; none failed in ({found.clear_low:.2f}, '
+                         f'{found.clear_high:.2f})× nominal')
                 rows.append([summary.controller.upper(), f'`{found.target}`',
                              f'{found.failing}/{found.total}', found.parameter,
                              f'{found.separation:.2f}', where])
@@ -285,7 +290,7 @@ def format_report(report: SweepReport) -> str:
         lines += ['', 'What breaks first (parameter that best separates failing plants; '
                   'separation = |2·AUC − 1|):', '']
         lines += _table(['controller', 'target', 'failing', 'parameter', 'separation',
-                         'failures at'], rows)
+                         'failures'], rows)
     for summary in report.controllers:
         for index, reason in summary.failures[:5]:
             lines.append(f'  {summary.controller} sample {index} failed: {reason}')
@@ -319,7 +324,7 @@ def report_json(report: SweepReport) -> dict[str, Any]:
                 'breaks_first': [{
                     'target': a.target, 'failing': a.failing, 'parameter': a.parameter,
                     'separation': a.separation, 'side': a.side,
-                    'factor_range': [a.factor_low, a.factor_high],
+                    'clear_range': [a.clear_low, a.clear_high],
                 } for a in s.attributions],
             } for s in report.controllers
         },
