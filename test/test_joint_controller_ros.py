@@ -31,12 +31,13 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
-from ros_helpers import DomainLease, RosHarness, diagnostic_values
+from ros_helpers import DEEP_QOS, Collector, DomainLease, RosHarness, diagnostic_values
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from dlr_hand_control.controller_state import decode_rows
+from dlr_hand_control.joint_state_cdr import JointStateDecoder
 from dlr_hand_control.ros_common import REFERENCE_QOS, ns_to_stamp, stamp_to_ns
 from dlr_hand_sim.plant import JOINT_NAMES, finger_joints
 
@@ -54,9 +55,55 @@ CONTACT_JOINT = 'middle_pip'
 CONTACT_K_D = 0.57  # N·m/rad, the paper's (declared as a per-joint override to change it)
 PRESS_RAD = 25.0 * DEG
 OBSTACLE_RAD = 10.0 * DEG
+#: SCHED_FIFO priority of the realtime tests' hand_sim; controllers run normally (0): with
+#: them under SCHED_FIFO too the test process itself starves on a loaded 2-core machine.
+SIM_PRIORITY, CONTROLLER_PRIORITY = 10, 0
 
 
 # --------------------------------------------------------------------------------- helpers
+class _Stamp:
+    __slots__ = ('nanosec', 'sec')
+
+    def __init__(self, stamp_ns: int) -> None:
+        self.sec, self.nanosec = divmod(stamp_ns, 1_000_000_000)
+
+
+class _Header:
+    __slots__ = ('stamp',)
+
+    def __init__(self, stamp_ns: int) -> None:
+        self.stamp = _Stamp(stamp_ns)
+
+
+class StateMsg:
+    """The fields of a JointState the tests read, from the raw bytes (no rclpy conversion)."""
+
+    __slots__ = ('effort', 'header', 'name', 'position', 'velocity')
+
+    def __init__(self, decoded: Any) -> None:
+        self.header = _Header(decoded.stamp_ns)
+        self.name = decoded.names
+        self.position, self.velocity, self.effort = (decoded.position, decoded.velocity,
+                                                     decoded.effort)
+
+
+def collect_states(harness: RosHarness, topic: str) -> Collector:
+    """Like ``harness.collect`` for a JointState topic, but subscribed raw.
+
+    The test process reads three 1 kHz topics at once; rclpy's conversion of each message to
+    Python costs it more CPU than the nodes under test get on a loaded 2-core machine.
+    """
+    collector = Collector()
+    decoder = JointStateDecoder()
+
+    def on_raw(blob: bytes) -> None:
+        collector(StateMsg(decoder.decode(blob)))
+
+    collector.subscription = harness.node.create_subscription(JointState, topic, on_raw,
+                                                              DEEP_QOS, raw=True)
+    return collector
+
+
 @contextlib.contextmanager
 def leased_harness(tmp_dir: Path, node_name: str) -> Iterator[RosHarness]:
     """A RosHarness on its own leased ROS_DOMAIN_ID (environment restored afterwards)."""
@@ -79,9 +126,14 @@ def leased_harness(tmp_dir: Path, node_name: str) -> Iterator[RosHarness]:
 
 
 def start_controller(harness: RosHarness, name: str, joints: Sequence[str] | None = None,
-                     *extra: str) -> None:
-    """A joint_controller named ``name`` (same process name) for ``joints`` (default all)."""
-    args = ['--ros-args', *CONTROLLER_PARAMS, '-r', f'__node:={name}']
+                     *extra: str, priority: int = 0) -> None:
+    """A joint_controller named ``name`` (same process name) for ``joints`` (default all).
+
+    ``priority`` > 0 runs it under SCHED_FIFO (``--realtime-priority``; normal scheduling with
+    a warning where that is not permitted).
+    """
+    args = ['--realtime-priority', str(priority), '--ros-args', *CONTROLLER_PARAMS, '-r',
+            f'__node:={name}']
     if joints is not None:
         args += ['-p', f'joints:=[{",".join(joints)}]']
     harness.start_node(name, 'joint_controller', *args, *extra)
@@ -131,7 +183,7 @@ def wait_until_stamp(harness: RosHarness, collector: Any, stamp_ns: int, what: s
 
 
 def wait_settled(harness: RosHarness, joints: Any, joint: str, target_rad: float, what: str,
-                 *, tolerance_deg: float = 0.2, hold_s: float = 0.2, seconds: float = 15.0
+                 *, tolerance_deg: float = 0.2, hold_s: float = 0.2, seconds: float = 30.0
                  ) -> None:
     """Until ``joint`` has stayed within the tolerance for ``hold_s`` of state stamps."""
     index = JOINT_NAMES.index(joint)
@@ -187,8 +239,8 @@ def check_step(harness: RosHarness, label: str) -> None:
     The start is the first cycle whose θ_d (``/hand/controller/state``) has left 0: the
     reference's arrival, whatever the test process's own delay in reading the states.
     """
-    joints = harness.collect('/hand/joint_states', JointState)
-    states = harness.collect('/hand/controller/state', JointState)
+    joints = collect_states(harness, '/hand/joint_states')
+    states = collect_states(harness, '/hand/controller/state')
     try:
         harness.wait_for('controller states', lambda: len(states.messages) > 10, 30.0)
         published_ns = latest_stamp(joints)
@@ -222,11 +274,18 @@ def _theta_d(msg: Any, joint: str) -> float:
 # ------------------------------------------------------------------------------ realtime
 @pytest.fixture(scope='class')
 def realtime_sim(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosHarness]:
-    """A realtime hand_sim (free space) shared by the tests of one class."""
+    """A realtime hand_sim (free space) shared by the tests of one class.
+
+    It runs under SCHED_FIFO (``--realtime-priority 10``, as config/bringup.yaml does): on a
+    machine loaded by other work its 1 kHz timer otherwise runs late, and since hand_sim steps
+    the plant one period per tick but stamps states with the wall clock, late ticks make the
+    controllers' dt and references run ahead of the physics (see docs/interfaces.md).
+    """
     with leased_harness(tmp_path_factory.mktemp('realtime'), 'realtime_test') as harness:
-        harness.start_node('hand_sim', 'hand_sim', '--ros-args', '--params-file',
-                           'config/hand_sim.yaml', '-p', f'command_timeout:={TIMEOUT_S}')
-        states = harness.collect('/hand/joint_states', JointState)
+        harness.start_node('hand_sim', 'hand_sim', '--realtime-priority', str(SIM_PRIORITY),
+                           '--ros-args', '--params-file', 'config/hand_sim.yaml', '-p',
+                           f'command_timeout:={TIMEOUT_S}')
+        states = collect_states(harness, '/hand/joint_states')
         harness.wait_for('hand_sim states', lambda: len(states.messages) > 5, 30.0)
         harness.forget(states)
         harness.reference = harness.node.create_publisher(  # type: ignore[attr-defined]
@@ -253,7 +312,7 @@ class TestRealtime:
 
     def test_step_to_20_degrees_realtime(self, realtime_sim: RosHarness):
         harness = realtime_sim
-        start_controller(harness, 'rt_controller')
+        start_controller(harness, 'rt_controller', priority=CONTROLLER_PRIORITY)
         try:
             check_step(harness, 'realtime')
         finally:
@@ -269,11 +328,11 @@ class TestRealtime:
 def two_finger_kill_and_restart(harness: RosHarness) -> None:
     """Index and ring controllers; SIGKILL index mid-move; ring goes on; restart index."""
     index, ring = finger_joints('index'), finger_joints('ring')
-    joints = harness.collect('/hand/joint_states', JointState)
-    motors = harness.collect('/hand/motor_states', JointState)
-    commands = harness.collect('/hand/motor_current_command', JointState)
-    start_controller(harness, 'index_controller', index)
-    start_controller(harness, 'ring_controller', ring)
+    joints = collect_states(harness, '/hand/joint_states')
+    motors = collect_states(harness, '/hand/motor_states')
+    commands = collect_states(harness, '/hand/motor_current_command')
+    start_controller(harness, 'index_controller', index, priority=CONTROLLER_PRIORITY)
+    start_controller(harness, 'ring_controller', ring, priority=CONTROLLER_PRIORITY)
     try:
         harness.wait_for('both controllers commanding', lambda: {
             msg.name[0] for msg in commands.messages[-50:]} >= {index[0], ring[0]}, 30.0)
@@ -337,7 +396,7 @@ def two_finger_kill_and_restart(harness: RosHarness) -> None:
         # Restart: the new controller starts from the measured state (no jump).
         rest_angles = {j: column(joints, j)[-1] for j in index}
         restart_ns = latest_stamp(joints)
-        start_controller(harness, 'index_controller', index)
+        start_controller(harness, 'index_controller', index, priority=CONTROLLER_PRIORITY)
         harness.wait_for('the restarted controller', lambda: any(
             'index_pip' in msg.name and stamp_to_ns(msg.header.stamp) > restart_ns
             for msg in commands.messages[-20:]), 30.0)
@@ -378,7 +437,11 @@ def _loop_stats(harness: RosHarness, names: Sequence[str], seconds: float
 
 
 def loop_rate_with_one_and_four_controllers(harness: RosHarness) -> None:
-    """Measured, reported (printed), and judged only on the outcome: every joint commanded."""
+    """Measured, reported (printed), and judged only on the outcome: every joint commanded.
+
+    hand_sim runs under SCHED_FIFO (the fixture), the controllers with normal scheduling, as a
+    user starting them by hand would; docs/interfaces.md has the table for both schedulings.
+    """
     report = []
     for label, layout in (('1 controller', {'all_controller': None}),
                           ('4 controllers', {f'{finger}_controller': finger_joints(finger)
@@ -387,7 +450,7 @@ def loop_rate_with_one_and_four_controllers(harness: RosHarness) -> None:
         for name, joints in layout.items():
             start_controller(harness, name, joints)
         try:
-            commands = harness.collect('/hand/motor_current_command', JointState)
+            commands = collect_states(harness, '/hand/motor_current_command')
             harness.wait_for(f'{label} commanding every joint', lambda c=commands: {
                 n for msg in c.messages[-200:] for n in msg.name} >= set(JOINT_NAMES), 30.0)
             harness.forget(commands)
@@ -402,7 +465,8 @@ def loop_rate_with_one_and_four_controllers(harness: RosHarness) -> None:
                 cycles = int(second[name]['cycles']) - int(first[name]['cycles'])
                 answered.append(cycles / steps)
             late_cmd = int(sim1['late_command_steps']) - int(sim0['late_command_steps'])
-            line = (f'{label}: hand_sim {float(sim1["step_rate_hz"]):.0f} steps/s, late steps '
+            line = (f'{label} (hand_sim SCHED_FIFO {SIM_PRIORITY}, controllers normal): '
+                    f'hand_sim {float(sim1["step_rate_hz"]):.0f} steps/s, late steps '
                     f'{100 * late / steps:.2f} %, steps where a joint held a command older than '
                     f'the latest state {100 * late_cmd / steps:.1f} %, controllers answered '
                     f'{", ".join(f"{100 * a:.0f} %" for a in answered)} of the states; '
@@ -427,7 +491,7 @@ def lockstep_suite(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosHarn
                            f'{OBSTACLE_RAD!r}')
         start_controller(harness, 'joint_controller', None, '-p', 'use_sim_time:=true', '-p',
                          f'overrides.{CONTACT_JOINT}.impedance.k_d_nm_per_rad:={CONTACT_K_D}')
-        states = harness.collect('/hand/joint_states', JointState)
+        states = collect_states(harness, '/hand/joint_states')
         harness.wait_for('lockstep running', lambda: latest_stamp(states) > 100_000_000, 60.0)
         harness.forget(states)
         harness.reference = harness.node.create_publisher(  # type: ignore[attr-defined]
@@ -468,8 +532,8 @@ def release(harness: RosHarness, joints: Any) -> None:
 
 def runtime_k_d_change(harness: RosHarness) -> None:
     """K_d halved in contact: takes effect, no jump; (17) and K_d < 0 rejected."""
-    joints = harness.collect('/hand/joint_states', JointState)
-    states = harness.collect('/hand/controller/state', JointState)
+    joints = collect_states(harness, '/hand/joint_states')
+    states = collect_states(harness, '/hand/controller/state')
     try:
         pressed_ns = press(harness, joints)
         torque = column(joints, CONTACT_JOINT, 'effort')
@@ -518,8 +582,8 @@ def runtime_k_d_change(harness: RosHarness) -> None:
 
 def enable_disable_and_stop(harness: RosHarness) -> None:
     """~/enable false: 0 A; true: resumes from the measured state; ~/stop: ramp to 0."""
-    joints = harness.collect('/hand/joint_states', JointState)
-    commands = harness.collect('/hand/motor_current_command', JointState)
+    joints = collect_states(harness, '/hand/joint_states')
+    commands = collect_states(harness, '/hand/motor_current_command')
     try:
         press(harness, joints)
         held_a = float(np.mean(column(commands, CONTACT_JOINT, 'effort')[-100:]))
@@ -538,7 +602,7 @@ def enable_disable_and_stop(harness: RosHarness) -> None:
               f'{bool(np.all(efforts[:, t > off_ns] == 0.0))}; the cycle before '
               f'{efforts[JOINT_NAMES.index(CONTACT_JOINT), t <= off_ns][-1]:.3f} A')
         assert zeros >= 200 and np.all(efforts[:, t > off_ns] == 0.0)
-        motor = harness.collect('/hand/motor_states', JointState)
+        motor = collect_states(harness, '/hand/motor_states')
         harness.wait_for('motor states', lambda: len(motor.messages) > 5, 10.0)
         harness.forget(motor)
         assert abs(motor.messages[-1].effort[JOINT_NAMES.index(CONTACT_JOINT)]) < 1e-6
