@@ -166,14 +166,19 @@ def _monitor(progress: _Progress, supervisor: Supervisor, duration_s: float,
     context = Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('demo_monitor', context=context)
-    first_stamp_ns: list[int] = []
+    # Hand time counts from the first glove frame: the run is the glove sequence, whatever
+    # the processes took to start (the recorder is subscribed by then).
+    glove_start_ns: list[int] = []
 
     def on_state(msg: JointState) -> None:
-        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        if not first_stamp_ns:
-            first_stamp_ns.append(stamp_ns)
-        progress.hand_time_s = (stamp_ns - first_stamp_ns[0]) * 1e-9
-        progress.started = True
+        if glove_start_ns:
+            stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            progress.hand_time_s = max((stamp_ns - glove_start_ns[0]) * 1e-9, 0.0)
+            progress.started = True
+
+    def on_glove(msg: JointState) -> None:
+        if not glove_start_ns:
+            glove_start_ns.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
 
     def on_phase(msg: String) -> None:
         progress.phase = msg.data
@@ -188,6 +193,7 @@ def _monitor(progress: _Progress, supervisor: Supervisor, duration_s: float,
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
     node.create_subscription(JointState, '/hand/joint_states', on_state, 1)
+    node.create_subscription(JointState, '/glove/joint_states', on_glove, 10)
     node.create_subscription(String, '/glove/phase', on_phase, latched)
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
     executor = SingleThreadedExecutor(context=context)
