@@ -69,6 +69,8 @@ if TYPE_CHECKING:
 NS_PER_S = 1_000_000_000
 #: Realtime: the first segment starts this long after the latest state at publication [s].
 REALTIME_LEAD_S = 0.5
+#: Realtime: hand_sim's SCHED_FIFO priority (``--realtime-priority``).
+REALTIME_SIM_PRIORITY = 10
 #: Lockstep: hand_sim's re-publish period while the driver connects everything [s wall].
 LOCKSTEP_HOLD_S = 30.0
 _STAMP = struct.Struct('<iI')
@@ -375,7 +377,13 @@ def execute(options: RunOptions) -> tuple[Any, Any, RunOutcome]:
             # Nobody answers hand_sim's first state; it must not re-publish it before the
             # driver resets it (which starts the run with everything connected).
             sim_params['lockstep_republish_period'] = LOCKSTEP_HOLD_S
-        run.start('hand_sim', [*_command('hand_sim', 'dlr_hand_sim.hand_sim'), '--ros-args',
+        # Realtime: SCHED_FIFO for hand_sim (as config/bringup.yaml): it stamps states with the
+        # wall clock but steps the plant one period per tick, so a late timer would make the
+        # controller's dt and the reference run ahead of the physics. Without the permission
+        # hand_sim warns and runs normally.
+        priority = [] if lockstep else ['--realtime-priority', str(REALTIME_SIM_PRIORITY)]
+        run.start('hand_sim', [*_command('hand_sim', 'dlr_hand_sim.hand_sim'), *priority,
+                               '--ros-args',
                                '--params-file', str(sim_params_file),
                                *ros_arguments(sim_params)])
         run.wait_for('hand_sim to start', lambda: run.latest_diagnostics(_SIM_STATUS)
@@ -401,7 +409,9 @@ def execute(options: RunOptions) -> tuple[Any, Any, RunOutcome]:
             run.call_trigger('/hand_sim/reset')
         else:
             run.wait_for("the controller's first cycles", lambda: len(states.blobs) > 20, 30.0)
-            latest = joints.latest_ns + round(REALTIME_LEAD_S * NS_PER_S)
+            # The newest stamp seen on any topic (one topic's queue may lag behind another's).
+            latest = max(topic.latest_ns for topic in run.topics.values()) + round(
+                REALTIME_LEAD_S * NS_PER_S)
             start_ns = latest - latest % dt_ns
             events = reference_events(scenario, start_ns)
             publish_references(reference_pub, events)
