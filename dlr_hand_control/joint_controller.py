@@ -138,6 +138,8 @@ class JointControllerNode(Node):
         count = len(self._joints)
         self._state: ControllerState | None = None
         self._trajectory: QuinticTrajectory | None = None
+        #: (time after which the reference rests, its sample) once every segment has ended.
+        self._resting: tuple[float, JointReference] | None = None
         self._status: ControllerStatus | None = None
         self._last_stamp_ns: int | None = None
         self._epoch_ns: int | None = None  # stamp of the first state: controller time 0
@@ -390,7 +392,7 @@ class JointControllerNode(Node):
         if self._schedule:
             self._start_due_references(stamp_ns, now_s)
         assert self._state is not None and self._trajectory is not None
-        reference = evaluate(self._trajectory, now_s)
+        reference = self._reference(now_s)
         command, self._state, self._status = self._controller.step(
             self._state, measurement, reference, dt_s)
         if self._activity is not Activity.ENABLED:
@@ -399,6 +401,23 @@ class JointControllerNode(Node):
         self._cycles.tick()
         self._fill_outputs(command)
         self._publish(stamp_ns)
+
+    def _reference(self, now_s: float) -> JointReference:
+        """The quintic sampled at ``now_s``; after every segment's end, the cached rest.
+
+        Most of the time every joint rests at its target, and the sample is then the same
+        every cycle; reusing it saves the polynomial evaluation (about 25 µs of the cycle).
+        """
+        trajectory = self._trajectory
+        assert trajectory is not None
+        if self._resting is not None and now_s >= self._resting[0]:
+            return self._resting[1]
+        reference = evaluate(trajectory, now_s)
+        # The very comparison evaluate() makes (now - start < duration: inside), so that the
+        # cache starts exactly where every joint's sample becomes constant.
+        if not np.any(now_s - trajectory.start_s < trajectory.duration_s):
+            self._resting = (now_s, reference)
+        return reference
 
     def _time_s(self, stamp_ns: int) -> float:
         """Controller time [s]: since the first state, ``k·period`` exactly on the period grid.
@@ -432,6 +451,7 @@ class JointControllerNode(Node):
             state = self._controller.initial_state(measurement, JointReference.hold(target))
         self._state = state
         self._trajectory = QuinticTrajectory.hold(target, now_s)
+        self._resting = None
 
     def _resume(self, now_s: float, measurement: ControllerInput) -> None:
         """After a gap in the states: restart from the measurement, keep going to the goals.
@@ -463,6 +483,7 @@ class JointControllerNode(Node):
             goal.position_rad), acceleration_rad_s2=np.zeros_like(goal.position_rad),
             effort_nm=old.effort_nm)
         self._trajectory = retarget(self._trajectory, now_s, target, durations, mask=mask)
+        self._resting = None
 
     def _start_due_references(self, now_ns: int, now_s: float) -> None:
         half_period_ns = self._period_ns // 2
@@ -496,6 +517,7 @@ class JointControllerNode(Node):
             acceleration_rad_s2=update.acceleration_rad_s2 * scale * scale,
             effort_nm=update.effort_nm)
         self._trajectory = retarget(self._trajectory, now_s, goal, durations, mask=update.mask)
+        self._resting = None
         self._counts['references_started'] += 1
 
     def _inactive_command(self, stamp_ns: int, command: np.ndarray, now_s: float,
