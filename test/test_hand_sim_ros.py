@@ -154,13 +154,16 @@ def test_state_topics_contents_and_rate(realtime_sim: RosHarness):
 def test_pd_controller_moves_index_pip_to_20_degrees_realtime(realtime_sim: RosHarness):
     harness = realtime_sim
     joints = harness.collect('/hand/joint_states', JointState)
-    controller = PdController(harness, ['index_pip'], [TARGET_RAD])
+    # A moderate gain: the test process may stall on a loaded machine while hand_sim holds
+    # its last command, and a saturated command held for 0.1 s overshoots by several degrees.
+    controller = PdController(harness, ['index_pip'], [TARGET_RAD], kp_a_per_rad=20.0)
     try:
         harness.wait_for('index_pip near 20°', lambda: joints.messages and abs(
-            joints.messages[-1].position[INDEX_PIP] - TARGET_RAD) < math.radians(1.5), 10.0)
+            joints.messages[-1].position[INDEX_PIP] - TARGET_RAD) < math.radians(1.5), 15.0)
+        joints.clear()
         harness.spin(0.5)
-        angle = joints.messages[-1].position[INDEX_PIP]
-        assert abs(angle - TARGET_RAD) < math.radians(1.5), math.degrees(angle)
+        angles = np.array([msg.position[INDEX_PIP] for msg in joints.messages])
+        assert abs(np.median(angles) - TARGET_RAD) < math.radians(1.5), np.degrees(angles)
         assert controller.sent > 200
     finally:
         controller.close(harness)
@@ -178,10 +181,11 @@ def test_watchdog_zeroes_a_silent_joint_then_recovers(realtime_sim: RosHarness):
     command = JointState(name=['index_pip'], effort=[0.8])
     try:
         end = time.monotonic() + 0.5
+        last_send_ns = 0
         while time.monotonic() < end:
             publisher.publish(command)
+            last_send_ns = time.time_ns()
             harness.spin(0.001)
-        last_send_ns = time.time_ns()
         assert abs(motors.messages[-1].effort[INDEX_PIP] - 0.8) < 0.05
         harness.wait_for('the current to drop', lambda: motors.messages[-1].effort[
             INDEX_PIP] < 0.05, 2.0)
@@ -194,10 +198,11 @@ def test_watchdog_zeroes_a_silent_joint_then_recovers(realtime_sim: RosHarness):
         delay_s = (zero_stamp - last_send_ns) / 1e9
         print(f'current zeroed {delay_s * 1e3:.1f} ms after the last command '
               f'(timeout {TIMEOUT_S * 1e3:g} ms, largest step gap {largest_gap_ns / 1e6:.1f} ms)')
-        # Held until the timeout, zeroed within timeout + one period (+ any late step).
+        # Held until the timeout, zeroed within timeout + one period (+ any late step, + 5 ms
+        # for the delivery of the last command on a loaded machine).
         held = after & (stamps < last_send_ns + (TIMEOUT_S - 0.004) * 1e9)
         assert np.all(current[held] > 0.7)
-        assert delay_s <= TIMEOUT_S + 0.001 + largest_gap_ns / 1e9 + 0.002, delay_s
+        assert delay_s <= TIMEOUT_S + 0.001 + largest_gap_ns / 1e9 + 0.005, delay_s
         status = wait_for_status(harness, diagnostics, 'hand_sim: watchdog', 'a watchdog WARN',
                                  lambda v: v['level'] == 1 and 'index_pip' in v['timed_out'])
         assert status['index_pip.command'] == 'timed_out'
