@@ -12,8 +12,12 @@ Two module-wide setups keep the run short:
   command/physics outcome use it.
 
 Tolerances are the issue's: within 0.2° of 20° at 1.5 s; zero current within command_timeout
-+ one period (plus the hand_sim timer's own lateness in that window, which is measured);
-torque jump of a K_d change below 10 % of the step it causes.
++ one period;
+torque jump of a K_d change below 10 % of the step it causes. The zero-current bound is
+measured from hand_sim's own samples: from the state before the one that first held the dead
+controller's last command, to the first state below 1 % of the current limit; the hand_sim
+timer's measured lateness in that window and the cost of the zeroing step (states are stamped
+after their step) are added to command_timeout + one period, and printed.
 """
 
 from __future__ import annotations
@@ -331,6 +335,7 @@ def two_finger_kill_and_restart(harness: RosHarness) -> None:
     joints = collect_states(harness, '/hand/joint_states')
     motors = collect_states(harness, '/hand/motor_states')
     commands = collect_states(harness, '/hand/motor_current_command')
+    diagnostics = harness.collect('/diagnostics', DiagnosticArray)
     start_controller(harness, 'index_controller', index, priority=CONTROLLER_PRIORITY)
     start_controller(harness, 'ring_controller', ring, priority=CONTROLLER_PRIORITY)
     try:
@@ -382,12 +387,18 @@ def two_finger_kill_and_restart(harness: RosHarness) -> None:
         window = motor_stamps[applied - 1:first_zero + 1]
         lateness_ns = max(int(np.diff(window).max()) - 1_000_000, 0)
         delay_s = (zero_ns - received_before_ns) / 1e9
-        limit_s = TIMEOUT_S + PERIOD_S + lateness_ns / 1e9
+        # A state is stamped when published, after its step: the watchdog's 0 A applies from
+        # the start of the step, the current is seen at its end, one step's work later.
+        costs = [float(values['step_cost_mean_us']) for msg in diagnostics.messages
+                 if (values := diagnostic_values(msg, 'hand_sim: simulation')) is not None]
+        step_cost_s = max(costs) / 1e6 if costs else 0.0
+        limit_s = TIMEOUT_S + PERIOD_S + lateness_ns / 1e9 + step_cost_s
         print(f'index_pip held {held_a:.2f} A from the last command; below 0.05 A at most '
               f'{delay_s * 1e3:.1f} ms after hand_sim received it ('
               f'{(zero_ns - last_cmd_ns) / 1e6:.1f} ms after the state it answered); limit '
               f'command_timeout + one period = {(TIMEOUT_S + PERIOD_S) * 1e3:.0f} ms, + '
-              f'{lateness_ns / 1e6:.1f} ms of measured hand_sim timer lateness in that window')
+              f'{lateness_ns / 1e6:.1f} ms of measured hand_sim timer lateness in that window, '
+              f'+ {step_cost_s * 1e3:.2f} ms for the step that shows the zero (its cost)')
         assert abs(held_a) > 0.5 and delay_s <= limit_s
         assert np.all(efforts[:, motor_stamps > zero_ns] < 0.05), 'current came back while dead'
         # The other finger keeps working.
@@ -415,7 +426,7 @@ def two_finger_kill_and_restart(harness: RosHarness) -> None:
         assert steps_a <= 0.1
         assert max(moved.values()) <= 0.2
     finally:
-        harness.forget(joints, motors, commands)
+        harness.forget(joints, motors, commands, diagnostics)
         finish(harness, 'index_controller', 'ring_controller')
 
 
