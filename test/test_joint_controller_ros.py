@@ -1,6 +1,6 @@
 """joint_controller as real processes with hand_sim, talked to over ROS from the test.
 
-Two module-wide setups keep the run short:
+Two class-wide setups keep the run short (each on its own leased ROS_DOMAIN_ID):
 
 * a realtime hand_sim (free space) for the realtime step, the two-finger kill/restart test and
   the loop-rate measurement with 1 and 4 controllers; each test starts its own controllers and
