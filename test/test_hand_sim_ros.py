@@ -16,12 +16,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from ros_helpers import DEEP_QOS, RosHarness, diagnostic_values
+from ros_helpers import RosHarness, diagnostic_values
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from dlr_hand_control.ros_common import STATE_QOS, stamp_to_ns
+from dlr_hand_control.ros_common import CONTROL_SUB_QOS, STATE_QOS, stamp_to_ns
 from dlr_hand_sim.plant import DIP_NAMES, JOINT_NAMES
 
 if TYPE_CHECKING:
@@ -30,6 +30,8 @@ if TYPE_CHECKING:
 pytestmark = pytest.mark.ros
 
 INDEX_PIP = JOINT_NAMES.index('index_pip')
+#: For collectors that only need the newest sample: no backlog when the test process stalls.
+LATEST = CONTROL_SUB_QOS
 TARGET_RAD = math.radians(20.0)
 TIMEOUT_S = 0.02
 
@@ -53,8 +55,9 @@ class PdController:
         self.last_send_ns = 0
         self.publisher = publisher or harness.node.create_publisher(
             JointState, '/hand/motor_current_command', STATE_QOS)
+        # Depth 1, as a real controller: act on the newest state, never work off a backlog.
         self.subscription = harness.node.create_subscription(
-            JointState, '/hand/motor_states', self._on_state, DEEP_QOS)
+            JointState, '/hand/motor_states', self._on_state, CONTROL_SUB_QOS)
         self.command = JointState()
         self.command.name = self.joints
 
@@ -75,6 +78,13 @@ class PdController:
     def close(self, harness: RosHarness) -> None:
         self.enabled = False
         harness.node.destroy_subscription(self.subscription)
+
+
+def fresh_state(harness: RosHarness, states: Any, since_ns: int) -> Any:
+    """The newest state stamped after ``since_ns`` (system time: realtime stamps)."""
+    harness.wait_for('a fresh state', lambda: bool(states.messages) and stamp_to_ns(
+        states.messages[-1].header.stamp) > since_ns, 5.0)
+    return states.messages[-1]
 
 
 def latest_status(diagnostics: Any, name: str) -> dict[str, Any] | None:
@@ -153,7 +163,7 @@ def test_state_topics_contents_and_rate(realtime_sim: RosHarness):
 
 def test_pd_controller_moves_index_pip_to_20_degrees_realtime(realtime_sim: RosHarness):
     harness = realtime_sim
-    joints = harness.collect('/hand/joint_states', JointState)
+    joints = harness.collect('/hand/joint_states', JointState, LATEST)
     # A moderate gain: the test process may stall on a loaded machine while hand_sim holds
     # its last command, and a saturated command held for 0.1 s overshoots by several degrees.
     controller = PdController(harness, ['index_pip'], [TARGET_RAD], kp_a_per_rad=20.0)
@@ -228,7 +238,7 @@ def test_watchdog_zeroes_a_silent_joint_then_recovers(realtime_sim: RosHarness):
 
 def test_commands_from_two_publishers_merge_by_name(realtime_sim: RosHarness):
     harness = realtime_sim
-    motors = harness.collect('/hand/motor_states', JointState)
+    motors = harness.collect('/hand/motor_states', JointState, LATEST)
     first = harness.node.create_publisher(JointState, '/hand/motor_current_command', STATE_QOS)
     second = harness.node.create_publisher(JointState, '/hand/motor_current_command', STATE_QOS)
     try:
@@ -252,7 +262,7 @@ def test_commands_from_two_publishers_merge_by_name(realtime_sim: RosHarness):
 
 def test_bad_commands_are_rejected_counted_and_never_applied(realtime_sim: RosHarness):
     harness = realtime_sim
-    motors = harness.collect('/hand/motor_states', JointState)
+    motors = harness.collect('/hand/motor_states', JointState, LATEST)
     diagnostics = harness.collect('/diagnostics', DiagnosticArray)
     publisher = harness.node.create_publisher(JointState, '/hand/motor_current_command',
                                               STATE_QOS)
@@ -295,7 +305,7 @@ def test_bad_commands_are_rejected_counted_and_never_applied(realtime_sim: RosHa
 
 def test_environment_changes_at_runtime_are_validated(realtime_sim: RosHarness):
     harness = realtime_sim
-    joints = harness.collect('/hand/joint_states', JointState)
+    joints = harness.collect('/hand/joint_states', JointState, LATEST)
     diagnostics = harness.collect('/diagnostics', DiagnosticArray)
     obstacle = 'plant.joints.index_pip.environment.upper_obstacle_rad'
     publisher = harness.node.create_publisher(JointState, '/hand/motor_current_command',
@@ -340,7 +350,7 @@ def test_environment_changes_at_runtime_are_validated(realtime_sim: RosHarness):
 
 def test_reset_returns_to_the_initial_state(realtime_sim: RosHarness):
     harness = realtime_sim
-    joints = harness.collect('/hand/joint_states', JointState)
+    joints = harness.collect('/hand/joint_states', JointState, LATEST)
     publisher = harness.node.create_publisher(JointState, '/hand/motor_current_command',
                                               STATE_QOS)
     try:
@@ -353,10 +363,9 @@ def test_reset_returns_to_the_initial_state(realtime_sim: RosHarness):
         publisher = None
         response = harness.call(Trigger, '/hand_sim/reset', Trigger.Request())
         assert response.success and 'initial state' in response.message
-        joints.clear()
-        harness.spin(0.2)
-        np.testing.assert_allclose(joints.messages[-1].position, 0.0, atol=1e-6)
-        np.testing.assert_allclose(joints.messages[-1].velocity, 0.0, atol=1e-6)
+        state = fresh_state(harness, joints, time.time_ns())
+        np.testing.assert_allclose(state.position, 0.0, atol=1e-6)
+        np.testing.assert_allclose(state.velocity, 0.0, atol=1e-6)
         # The reset pose is a runtime parameter.
         pose = [0.0] * 12
         pose[INDEX_PIP] = 0.3
@@ -365,10 +374,9 @@ def test_reset_returns_to_the_initial_state(realtime_sim: RosHarness):
         [result] = harness.set_parameters('hand_sim', {'initial_positions': [0.0]})
         assert not result.successful and 'one angle per joint' in result.reason
         harness.call(Trigger, '/hand_sim/reset', Trigger.Request())
-        joints.clear()
-        harness.spin(0.2)
-        assert joints.messages[-1].position[INDEX_PIP] == pytest.approx(0.3, abs=1e-6)
-        assert joints.messages[-1].position[12 + 1] == pytest.approx(0.3, abs=1e-6)  # index_dip
+        state = fresh_state(harness, joints, time.time_ns())
+        assert state.position[INDEX_PIP] == pytest.approx(0.3, abs=1e-6)
+        assert state.position[12 + 1] == pytest.approx(0.3, abs=1e-6)  # index_dip
     finally:
         if publisher is not None:
             harness.node.destroy_publisher(publisher)
