@@ -47,8 +47,7 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 args = rclpy.utilities.remove_ros_args(sys.argv)[1:]
-die_after = float(args[0]) if args else 0.0
-code = int(args[1]) if len(args) > 1 else 0
+code = int(args[0]) if args else 0  # exit code when told to die on /fake/die
 rclpy.init()
 node = Node('fake')
 print('fake env', os.environ.get('ROS_DOMAIN_ID'), os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE'),
@@ -56,13 +55,17 @@ print('fake env', os.environ.get('ROS_DOMAIN_ID'), os.environ.get('ROS_AUTOMATIC
       flush=True)
 pub = node.create_publisher(String, '/fake/hello', 10)
 node.create_timer(0.05, lambda: pub.publish(String(data=node.get_name())))
-start = time.monotonic()
+
+
+def die(msg):
+    print('fake node dies now', flush=True)
+    os._exit(code)
+
+
+node.create_subscription(String, '/fake/die', die, 10)
 try:
     while rclpy.ok():
         rclpy.spin_once(node, timeout_sec=0.05)
-        if die_after and time.monotonic() - start > die_after:
-            print('fake node dies now', flush=True)
-            os._exit(code)
 except KeyboardInterrupt:
     pass
 print('fake node stopped cleanly', flush=True)
@@ -243,8 +246,13 @@ def test_bringup_starts_prefixes_and_stops_on_sigint(ros_harness: RosHarness, tm
 def test_bringup_stops_everything_when_a_node_dies(ros_harness: RosHarness, tmp_path):
     harness = ros_harness
     states = harness.collect('/hand/joint_states', JointState)
-    process = _bringup(harness, _write_bringup(tmp_path, ['4.0', '3']))
-    harness.wait_for('hand_sim', lambda: len(states.messages) > 5, 30.0)
+    hello = harness.collect('/fake/hello', String)
+    process = _bringup(harness, _write_bringup(tmp_path, ['3']))
+    harness.wait_for('hand_sim and the fake node', lambda: len(states.messages) > 5 and bool(
+        hello.messages), 30.0)
+    killer = harness.node.create_publisher(String, '/fake/die', 10)
+    harness.wait_for('the fake node to hear us', lambda: killer.get_subscription_count() > 0)
+    killer.publish(String(data='die'))
     start = time.monotonic()
     while process.poll() is None and time.monotonic() - start < 20:
         harness.spin(0.1)
