@@ -92,7 +92,7 @@ def test_broken_files_are_clear_errors(tmp_path):
         load_plant_params(missing)
     broken = tmp_path / 'broken.yaml'
     broken.write_text('hand_sim:\n  ros__parameters:\n    plant: [1, 2\n')
-    with pytest.raises(ConfigError, match=r'broken.yaml: line \d+, column \d+ not valid YAML'):
+    with pytest.raises(ConfigError, match=r'broken.yaml: line \d+, column \d+: not valid YAML'):
         load_plant_params(broken)
     other = tmp_path / 'other.yaml'
     other.write_text('joint_controller:\n  ros__parameters: {}\n')

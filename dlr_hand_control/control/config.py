@@ -15,8 +15,6 @@ import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import yaml
-
 from dlr_hand_control.control.design import Interval, MotorModel, PlantBounds, ReferenceBounds
 from dlr_hand_control.control.settings import (
     ControllerConfig,
@@ -28,7 +26,10 @@ from dlr_hand_control.control.settings import (
 )
 from dlr_hand_control.control.specs import PARAM_SPECS, SPECS_BY_KEY, check_value
 from dlr_hand_control.errors import ConfigError, DesignError
+from dlr_hand_sim.errors import ConfigError as SimConfigError
+from dlr_hand_sim.plant.config import read_ros_params_file
 from dlr_hand_sim.plant.joints import JOINT_NAMES
+from dlr_hand_sim.plant.params import flatten_mapping
 
 if TYPE_CHECKING:
     from collections.abc import Collection, Mapping, Sequence
@@ -159,14 +160,7 @@ def config_from_parameters(
 
 def flatten_tree(tree: Mapping[str, Any], prefix: str = '') -> dict[str, object]:
     """Flatten nested mappings into dotted keys, as ROS 2 reads a nested params file."""
-    flat: dict[str, object] = {}
-    for key, value in tree.items():
-        dotted = f'{prefix}{key}'
-        if isinstance(value, dict):
-            flat.update(flatten_tree(value, dotted + '.'))
-        else:
-            flat[dotted] = value
-    return flat
+    return flatten_mapping(tree, prefix)
 
 
 def read_parameters_file(path: str | Path, node_name: str = NODE_NAME) -> dict[str, object]:
@@ -175,26 +169,10 @@ def read_parameters_file(path: str | Path, node_name: str = NODE_NAME) -> dict[s
     Raises:
         ConfigError: the file is missing, not YAML, or has no section for the node.
     """
-    file_path = Path(path)
     try:
-        text = file_path.read_text(encoding='utf-8')
-    except OSError as err:
-        msg = f'{file_path}: cannot read params file: {err.strerror or err}'
-        raise ConfigError(msg) from err
-    try:
-        document = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        mark = getattr(err, 'problem_mark', None)
-        where = f' line {mark.line + 1}, column {mark.column + 1}:' if mark else ''
-        msg = f'{file_path}:{where} not valid YAML: {getattr(err, "problem", err)}'
-        raise ConfigError(msg) from err
-    if isinstance(document, dict):
-        for section_name in (node_name, f'/{node_name}', '/**'):
-            section = document.get(section_name)
-            if isinstance(section, dict) and isinstance(section.get('ros__parameters'), dict):
-                return flatten_tree(section['ros__parameters'])
-    msg = f'{file_path}: no "{node_name}: ros__parameters:" section'
-    raise ConfigError(msg)
+        return flatten_mapping(read_ros_params_file(path, node_name))
+    except SimConfigError as err:
+        raise ConfigError(str(err)) from err
 
 
 def load_controller_config(

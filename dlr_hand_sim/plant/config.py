@@ -38,7 +38,7 @@ def read_ros_params_file(path: str | Path, node_name: str) -> dict[str, Any]:
         document = yaml.safe_load(text)
     except yaml.YAMLError as err:
         mark = getattr(err, 'problem_mark', None)
-        where = f' line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+        where = f' line {mark.line + 1}, column {mark.column + 1}:' if mark else ''
         msg = f'{file_path}:{where} not valid YAML: {getattr(err, "problem", err)}'
         raise ConfigError(msg) from err
     if not isinstance(document, dict):
