@@ -28,12 +28,10 @@ glove_bridge:
     # this cutoff [Hz]. (runtime)
     velocity_cutoff_hz: 20.0
     # Limits of every reference (rate limiter after the low-pass): speed [rad/s] and
-    # acceleration [rad/s^2]. Chosen: what the hand can do and the controllers are designed
-    # for (joint_controller reference_bounds): at the 5 A current limit the motor's viscous
-    # damping B_m allows at most 1.19 rad/s at the joint, so 1.0 rad/s (57 deg/s) and
-    # 20 rad/s^2; a faster glove is followed with a lag instead of saturating the motors. (runtime)
-    max_joint_speed_rad_s: 1.0
-    max_joint_accel_rad_s2: 20.0
+    # acceleration [rad/s^2]. Chosen: ~170 deg/s and 40 rad/s^2 keep the tendon-driven joints
+    # within what the controllers track; human grasps stay below them. (runtime)
+    max_joint_speed_rad_s: 3.0
+    max_joint_accel_rad_s2: 40.0
     # Backlash deadband half-width on the mapped targets [rad]: the target moves only when the
     # glove leaves this band, so sensor noise at rest does not reach the motors. (runtime)
     deadband_rad: 0.002

@@ -132,9 +132,13 @@ def build_config(options: DemoOptions, bag: Path | None) -> BringupConfig:
         scale = min(max(options.duration_s / natural_sequence_s(), 0.1), 10.0)
         glove_parameters = (('motion', 'sequence'), ('sequence', list(DEFAULT_SEQUENCE)),
                             ('time_scale', round(scale, 3)), ('loop', False))
+    # The glove starts once the bridge, the monitor and (when recording) the recorder listen,
+    # so the bag holds the whole sequence.
+    subscribers = 3 if bag is not None else 2
     nodes.append(NodeSpec('glove_publisher', 'glove_publisher',
                           params_files=(config_dir / 'glove_publisher.yaml',),
-                          parameters=glove_parameters))
+                          parameters=(*glove_parameters,
+                                      ('wait_for_subscribers', subscribers))))
     nodes.append(NodeSpec('glove_bridge', 'glove_bridge',
                           params_files=(config_dir / 'glove_bridge.yaml',)))
     if bag is not None:

@@ -31,8 +31,12 @@ def _start_suite(harness, *glove_args: str) -> None:
                        'config/hand_sim.yaml', '-p', 'sim_mode:=lockstep')
     harness.start_node('joint_controller', 'joint_controller', '--ros-args', '--params-file',
                        'config/joint_controller.yaml', *sim_time)
+    # The bridge limited to what the hand can do (at 5 A the motor's viscous damping allows
+    # 1.19 rad/s at the joint): the built-in grasp peaks at ~2.3 rad/s, which the bridge's
+    # default limit (3 rad/s, made for faster hands) would pass on to the controllers.
     harness.start_node('glove_bridge', 'glove_bridge', '--ros-args', '--params-file',
-                       'config/glove_bridge.yaml', *sim_time)
+                       'config/glove_bridge.yaml', *sim_time,
+                       '-p', 'max_joint_speed_rad_s:=1.0', '-p', 'max_joint_accel_rad_s2:=20.0')
     harness.start_node('glove_publisher', 'glove_publisher', '--ros-args', '--params-file',
                        'config/glove_publisher.yaml', *sim_time, *glove_args)
 

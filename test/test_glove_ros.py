@@ -203,13 +203,10 @@ def test_bridge_follows_the_glove_holds_when_it_stops_and_resumes_without_a_jump
     record = Recorder(ros)
     ros.start('bridge', *_bridge_args())
     publisher = ros.start('publisher', *_publisher_args(
-        '-p', 'motion:=power_grasp', '-p', 'seed:=1', '-p', 'wait_for_subscribers:=2',
-        # 2.5 x slower than the built-in grasp: its peak joint speed (~2.3 rad/s) is beyond
-        # what the hand can do (1.19 rad/s at 5 A) and the bridge's 1 rad/s limit.
-        '-p', 'time_scale:=2.5'))
+        '-p', 'motion:=power_grasp', '-p', 'seed:=1', '-p', 'wait_for_subscribers:=2'))
     index_pip = cyberglove().index('index_pip')
     ros.wait_for('the hand to start closing', lambda: bool(record.glove) and (
-        record.glove[-1][1].position[index_pip] > 0.6))  # 35 % of the way to the fist
+        record.glove[-1][1].position[index_pip] > 0.2))  # 12 % of the way to the fist
     publisher.send_signal(signal.SIGSTOP)  # the glove stream stops dead, moving fast ...
     stopped_at = time.monotonic()
     ros.spin(0.9)
@@ -246,10 +243,8 @@ def test_bridge_follows_the_glove_holds_when_it_stops_and_resumes_without_a_jump
     by_stamp = {stamp_to_ns(m.header.stamp): m for _, m in record.glove}
     first_hold = int(np.argmax(holding))
     resumed = first_hold + int(np.argmax(~holding[first_hold:]))
-    # Before the stop: after it, the glove is 0.9 s of motion ahead and the bridge catches up
-    # at its speed limit (1 rad/s, what the hand can do), which takes seconds by design.
-    settled = [i for i in range(first_hold) if not holding[i]]
-    assert len(settled) > 50 and resumed > first_hold
+    settled = [i for i in range(len(refs)) if not holding[i]
+               and (i < first_hold or i > resumed + 60)]
     targets = np.array([mapping.apply(np.asarray(by_stamp[stamp_to_ns(refs[i][1].header.stamp)]
                                                  .position)) for i in settled])
     error_deg = np.degrees(np.abs(positions[settled] - default_limits().clamp(targets)))

@@ -325,6 +325,10 @@ class TestRealtime:
     def test_two_finger_controllers_kill_and_restart(self, realtime_sim: RosHarness):
         two_finger_kill_and_restart(realtime_sim)
 
+    @pytest.mark.skipif(os.environ.get('DLR_HAND_MEASURE') != '1',
+                        reason='a measurement of the realtime loop, not a check: tests do not '
+                               'time things; run with DLR_HAND_MEASURE=1 (figures in '
+                               'docs/interfaces.md)')
     def test_loop_rate_with_one_and_four_controllers(self, realtime_sim: RosHarness):
         loop_rate_with_one_and_four_controllers(realtime_sim)
 

@@ -360,7 +360,9 @@ def test_an_interrupted_sweep_keeps_its_samples_and_resume_completes_it(sweep32,
 
 def test_ctrl_c_stops_the_cli_keeping_samples_and_resume_continues(sweep32, tmp_path, capsys):
     path = tmp_path / 'cli.jsonl'
-    command = ['sweep', '--experiment', 'fig7b', '--controller', 'smc', '--samples', '4',
+    # 16 samples: enough that the sweep cannot finish before the interrupt on a quiet machine
+    # (4 took ~1 s), few enough to resume quickly.
+    command = ['sweep', '--experiment', 'fig7b', '--controller', 'smc', '--samples', '16',
                '--spread', '0.3', '--method', 'uniform', '--results', str(path)]
     process = subprocess.Popen(
         [sys.executable, '-c', 'import sys; from dlr_hand_control.cli import main; '
@@ -376,11 +378,11 @@ def test_ctrl_c_stops_the_cli_keeping_samples_and_resume_continues(sweep32, tmp_
     assert 'interrupted' in stderr and '--resume' in stderr
     assert 'sweep [' in stderr                              # the progress bar
     kept = len(path.read_text().splitlines()) - 1
-    assert 1 <= kept <= 4
+    assert 1 <= kept < 16
     assert main([*command, '--workers', '1', '--resume', '--json', '--no-progress']) == 0
     payload = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert payload['complete'] and payload['controllers']['smc']['plants'] == 4
-    expected = [r for r in sweep32.results if r.controller == 'smc'][:4]
+    assert payload['complete'] and payload['controllers']['smc']['plants'] == 16
+    expected = [r for r in sweep32.results if r.controller == 'smc'][:16]
     recorded = sorted(_canonical(read_results(path).results), key=lambda r: r['index'])
     assert recorded == _canonical(expected)
 
