@@ -365,8 +365,12 @@ def test_ctrl_c_stops_the_cli_keeping_samples_and_resume_continues(sweep32, tmp_
     command = ['sweep', '--experiment', 'fig7b', '--controller', 'smc', '--samples', '16',
                '--spread', '0.3', '--method', 'uniform', '--results', str(path)]
     process = subprocess.Popen(
-        [sys.executable, '-c', 'import sys; from dlr_hand_control.cli import main; '
-         'sys.exit(main(sys.argv[1:]))', *command, '--workers', '2'],
+        # A shell that runs the suite in the background starts it with SIGINT ignored, and
+        # Python keeps an ignored SIGINT: the child restores Ctrl-C, as a terminal has it.
+        [sys.executable, '-c', 'import signal, sys; '
+         'signal.signal(signal.SIGINT, signal.default_int_handler); '
+         'from dlr_hand_control.cli import main; sys.exit(main(sys.argv[1:]))',
+         *command, '--workers', '2'],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60.0
     while time.monotonic() < deadline and (
