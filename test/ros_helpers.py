@@ -21,6 +21,7 @@ shown when a wait fails.
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import os
 import random
@@ -278,16 +279,15 @@ def ros_harness(request: pytest.FixtureRequest, tmp_path: Path,
         lease.release()
 
 
-@pytest.fixture(scope='module')
-def module_ros_harness(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosHarness]:
-    """One harness (and domain) shared by the tests of a module, e.g. one hand_sim process."""
+@contextlib.contextmanager
+def leased_harness(tmp_dir: Path, node_name: str) -> Iterator[RosHarness]:
+    """A RosHarness on its own leased ROS_DOMAIN_ID (environment restored afterwards)."""
     lease = DomainLease()
     saved = {key: os.environ.get(key) for key in ('ROS_DOMAIN_ID',
                                                   'ROS_AUTOMATIC_DISCOVERY_RANGE')}
     os.environ['ROS_DOMAIN_ID'] = str(lease.domain_id)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    harness = RosHarness(tmp_path_factory.mktemp('ros'), lease.domain_id,
-                         node_name='module_ros_test')
+    harness = RosHarness(tmp_dir, lease.domain_id, node_name=node_name)
     try:
         yield harness
     finally:
@@ -298,3 +298,10 @@ def module_ros_harness(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Ros
                 os.environ.pop(key, None)
             else:
                 os.environ[key] = value
+
+
+@pytest.fixture(scope='module')
+def module_ros_harness(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosHarness]:
+    """One harness (and domain) shared by the tests of a module, e.g. one hand_sim process."""
+    with leased_harness(tmp_path_factory.mktemp('ros'), 'module_ros_test') as harness:
+        yield harness

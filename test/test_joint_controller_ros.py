@@ -22,7 +22,6 @@ after their step) are added to command_timeout + one period, and printed.
 
 from __future__ import annotations
 
-import contextlib
 import math
 import os
 import re
@@ -35,7 +34,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
-from ros_helpers import DEEP_QOS, Collector, DomainLease, RosHarness, diagnostic_values
+from ros_helpers import DEEP_QOS, Collector, RosHarness, diagnostic_values, leased_harness
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -47,7 +46,6 @@ from dlr_hand_sim.plant import JOINT_NAMES, finger_joints
 
 if TYPE_CHECKING:
     from collections.abc import Iterator, Sequence
-    from pathlib import Path
 
 pytestmark = pytest.mark.ros
 
@@ -106,27 +104,6 @@ def collect_states(harness: RosHarness, topic: str) -> Collector:
     collector.subscription = harness.node.create_subscription(JointState, topic, on_raw,
                                                               DEEP_QOS, raw=True)
     return collector
-
-
-@contextlib.contextmanager
-def leased_harness(tmp_dir: Path, node_name: str) -> Iterator[RosHarness]:
-    """A RosHarness on its own leased ROS_DOMAIN_ID (environment restored afterwards)."""
-    lease = DomainLease()
-    saved = {key: os.environ.get(key) for key in ('ROS_DOMAIN_ID',
-                                                  'ROS_AUTOMATIC_DISCOVERY_RANGE')}
-    os.environ['ROS_DOMAIN_ID'] = str(lease.domain_id)
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    harness = RosHarness(tmp_dir, lease.domain_id, node_name=node_name)
-    try:
-        yield harness
-    finally:
-        harness.close()
-        lease.release()
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
 
 
 def start_controller(harness: RosHarness, name: str, joints: Sequence[str] | None = None,
