@@ -307,7 +307,12 @@ class GloveBridgeNode(Node):
         self._joint_index = {name: index for index, name in enumerate(JOINT_NAMES)}
         self._hand_seen = np.zeros(len(JOINT_NAMES), dtype=bool)
         self._hand_positions = np.zeros(len(JOINT_NAMES))
-        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        # The glove timeout runs on the node's clock under use_sim_time (a lockstep hand that a
+        # loaded machine slows down must not see a glove "lost" in wall time), else on the steady
+        # clock, which no wall-clock adjustment can move.
+        self._sim_time = bool(self.get_parameter('use_sim_time').value)
+        self._timeout_clock = (self.get_clock() if self._sim_time
+                               else Clock(clock_type=ClockType.STEADY_TIME))
         self._latency_callback = LatencyWindow()
         self._latency_receipt = LatencyWindow()
         self._latency_stamp = LatencyWindow()
@@ -326,7 +331,8 @@ class GloveBridgeNode(Node):
             self._hand_sub = self.create_subscription(JointState, HAND_STATE_TOPIC,
                                                       self._on_hand_state, CONTROL_SUB_QOS)
         watchdog_s = min(0.02, config.glove_timeout_s / 4.0)
-        self._watchdog = self.create_timer(watchdog_s, self._on_watchdog, clock=self._steady)
+        self._watchdog = self.create_timer(watchdog_s, self._on_watchdog,
+                                           clock=self._timeout_clock)
         self._diagnostics = DiagnosticsPublisher(self, self._collect_diagnostics,
                                                  rate_hz=diagnostics_rate_hz)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -341,12 +347,19 @@ class GloveBridgeNode(Node):
 
     # -- callbacks ------------------------------------------------------------------------
 
+    def _timeout_now_ns(self) -> int:
+        """Now on the clock of the glove timeout [ns] (sim time or steady, see __init__)."""
+        if self._sim_time:
+            return int(self.get_clock().now().nanoseconds)
+        return time.monotonic_ns()
+
     def _on_glove(self, msg: JointState, info: dict[str, Any]) -> None:
         entry_ns = time.monotonic_ns()
+        timeout_ns = self._timeout_now_ns()
         clock_ns = self.get_clock().now().nanoseconds
         stamp_ns = stamp_to_ns(msg.header.stamp) or clock_ns
         result = self.core.process(
-            msg.name, np.asarray(msg.position, dtype=float), stamp_ns=stamp_ns, now_ns=entry_ns,
+            msg.name, np.asarray(msg.position, dtype=float), stamp_ns=stamp_ns, now_ns=timeout_ns,
             clock_ns=clock_ns, velocity_len=len(msg.velocity), effort_len=len(msg.effort))
         if isinstance(result, Rejection):
             self.get_logger().warning(
@@ -363,7 +376,7 @@ class GloveBridgeNode(Node):
         self._latency_stamp.add(self.get_clock().now().nanoseconds - result.stamp_ns)
         self._glove_rate.tick()
         if self._previous_state != BridgeState.STREAMING:
-            self._log_resume(entry_ns)
+            self._log_resume(timeout_ns)
         if self._hand_sub is not None:
             self.destroy_subscription(self._hand_sub)
             self._hand_sub = None
@@ -378,7 +391,7 @@ class GloveBridgeNode(Node):
             self.core.set_hand_state(self._hand_positions)
 
     def _on_watchdog(self) -> None:
-        now_ns = time.monotonic_ns()
+        now_ns = self._timeout_now_ns()
         hold = self.core.tick(now_ns, self.get_clock().now().nanoseconds)
         if hold is None:
             return
@@ -454,7 +467,7 @@ class GloveBridgeNode(Node):
         config = core.config
         glove_rate = self._glove_rate.roll()
         reference_rate = self._reference_rate.roll()
-        now_ns = time.monotonic_ns()
+        now_ns = self._timeout_now_ns()
         new_rejections = counters.rejected_total - self._rejected_at_last_report
         self._rejected_at_last_report = counters.rejected_total
         level, message = OK, 'streaming'
