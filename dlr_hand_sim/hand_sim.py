@@ -53,6 +53,7 @@ from dlr_hand_sim.plant import PARAM_SPECS, EnvironmentParams, HandPlant, build_
 from dlr_hand_sim.plant.joints import DIP_DRIVERS, DIP_NAMES, JOINT_NAMES
 from dlr_hand_sim.sim_core import (
     CdrLayout,
+    CommandLatency,
     CommandTable,
     LockstepGate,
     LoopStats,
@@ -135,6 +136,7 @@ class HandSimNode(Node):
                                                                   dtype=object))
         self._gate = LockstepGate(len(config.joint_names), expected)
         self._stats = LoopStats(config.period_ns)
+        self._latency = CommandLatency()
         self._rate = RateCounter()
         self._diag_snapshot = (0, 0, 0)  # steps, late steps, rejected at the last report
         self._last_reject_log_ns = 0
@@ -313,6 +315,8 @@ class HandSimNode(Node):
     # ------------------------------------------------------------------------------ callbacks
     def _on_command(self, blob: bytes) -> None:
         now_ns = time.monotonic_ns()
+        # Same clock as the realtime state stamps (the ROS system clock), for the latency.
+        receipt_ns = time.time_ns()
         commands = self._commands
         try:
             msg = self._decoder.decode(blob)
@@ -331,6 +335,8 @@ class HandSimNode(Node):
             self._gate.mark(result)
             if self._gate.ready(commands.active):
                 self._lockstep_step()
+        elif msg.stamp_ns:
+            self._latency.record(receipt_ns - msg.stamp_ns)
 
     def _on_step_timer(self) -> None:
         """Realtime: one period with the held commands, then publish the new state."""
@@ -522,7 +528,9 @@ class HandSimNode(Node):
                        ('late_fraction_window', window_fraction),
                        ('missed_periods', stats.missed_periods),
                        ('max_interval_ms', stats.max_interval_ns / 1e6),
-                       ('late_command_steps', stats.late_command_steps)]
+                       ('late_command_steps', stats.late_command_steps),
+                       ('command_latency_count', self._latency.samples),
+                       ('command_latency_histogram', self._latency.encode())]
             message = (f'realtime, {rate_hz:.1f} Hz of {config.publish_rate_hz:g} Hz, '
                        f'{100 * window_fraction:.2f} % late steps')
             if window_fraction > 0.05:

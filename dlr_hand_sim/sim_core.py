@@ -11,6 +11,7 @@ so everything that decides *what* the simulated hand does can be tested without 
 * :class:`LockstepGate` -- decides when a complete command set has answered the latest state, so
   that lockstep advances exactly one period per set.
 * :class:`LoopStats` -- realtime timer overruns and late commands.
+* :class:`CommandLatency` -- realtime histogram of state → command latency (``/diagnostics``).
 * :class:`StatePacker` -- writes a plant :class:`~dlr_hand_sim.plant.Measurement` into the
   preallocated float64 buffers of the two JointState messages without allocating.
 
@@ -660,3 +661,67 @@ def locate_joint_state_layout(
         effort_offset=unique(np.asarray(effort, '<f8').tobytes(), 'effort'),
         length=lengths.pop(),
     )
+
+
+class CommandLatency:
+    """Histogram of state → command latency: receipt of a command minus its stamp [ns].
+
+    Realtime only: a command carries the stamp of the state it answers, and that stamp is the
+    node clock just before the state was published, so ``receipt - stamp`` is the whole round
+    trip through a controller as the plant sees it. Recording costs one subtraction and one list
+    increment per command (measuring here, not in an observer process, adds no subscriber and no
+    process to the loop it measures). Bins are ``bin_ns`` wide; the last one collects everything
+    from ``bin_ns * (bins - 1)`` on. Cumulative since start: a reader takes two snapshots
+    (:meth:`encode`, :func:`decode_latency_histogram`) and subtracts them for a window.
+    """
+
+    def __init__(self, bin_ns: int = 10_000, bins: int = 2_000) -> None:
+        if bin_ns <= 0 or bins < 2:
+            msg = f'latency histogram needs bin_ns > 0 and bins >= 2, got {bin_ns}, {bins}'
+            raise ValueError(msg)
+        self.bin_ns = int(bin_ns)
+        self.counts = [0] * int(bins)
+        self.samples = 0
+        self._last = int(bins) - 1
+
+    def record(self, latency_ns: int) -> None:
+        """Count one command; a negative latency (clock step) counts in the first bin."""
+        index = latency_ns // self.bin_ns
+        self.counts[min(max(index, 0), self._last)] += 1
+        self.samples += 1
+
+    def encode(self) -> str:
+        """``'<bin_ns>;<index>:<count> ...'`` of the non-empty bins (a diagnostics value)."""
+        cells = ' '.join(f'{index}:{count}' for index, count in enumerate(self.counts) if count)
+        return f'{self.bin_ns};{cells}'
+
+
+def decode_latency_histogram(text: str) -> tuple[int, dict[int, int]]:
+    """Inverse of :meth:`CommandLatency.encode`: ``(bin_ns, {bin index: count})``."""
+    head, _, cells = text.partition(';')
+    try:
+        bin_ns = int(head)
+        counts = {int(index): int(count) for index, count in
+                  (cell.split(':') for cell in cells.split())}
+    except ValueError as err:
+        msg = f'not a latency histogram: {text[:60]!r}'
+        raise ValueError(msg) from err
+    return bin_ns, counts
+
+
+def latency_percentile_ns(bin_ns: int, counts: Mapping[int, int], fraction: float) -> float:
+    """The ``fraction`` quantile [ns] of a histogram: upper edge of the bin that reaches it.
+
+    The upper edge, so a reported p99 is never below the true one by more than ``bin_ns``
+    (never optimistic). NaN for an empty histogram.
+    """
+    total = sum(counts.values())
+    if total <= 0:
+        return math.nan
+    needed = fraction * total
+    running = 0
+    for index in sorted(counts):
+        running += counts[index]
+        if running >= needed:
+            return float((index + 1) * bin_ns)
+    return float((max(counts) + 1) * bin_ns)
