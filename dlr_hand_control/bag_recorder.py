@@ -34,8 +34,9 @@ from typing import TYPE_CHECKING, Any
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.event_handler import SubscriptionEventCallbacks, UnsupportedEventTypeError
-from rclpy.exceptions import ParameterUninitializedException
+from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -63,8 +64,10 @@ from dlr_hand_control.ros_common import (
     WARN,
     DiagnosticsPublisher,
     diagnostic_status,
+    rcl_init_error_text,
     steady_clock,
     strip_ros_args,
+    undeclared_parameters,
 )
 
 if TYPE_CHECKING:
@@ -87,12 +90,17 @@ class RecorderConfigError(ValueError):
 def declare_string_list(node: Node, name: str, default: Sequence[str], description: str,
                         ) -> list[str]:
     """Declare a string-array parameter whose default may be empty; return its value."""
-    descriptor = ParameterDescriptor(description=description,
+    # Read-only: the node reads its parameters once at start, so a runtime change would be
+    # accepted and silently do nothing.
+    descriptor = ParameterDescriptor(description=description, read_only=True,
                                      type=ParameterType.PARAMETER_STRING_ARRAY)
-    if default:
-        node.declare_parameter(name, list(default), descriptor)
-    else:
-        node.declare_parameter(name, Parameter.Type.STRING_ARRAY, descriptor)
+    try:
+        if default:
+            node.declare_parameter(name, list(default), descriptor)
+        else:
+            node.declare_parameter(name, Parameter.Type.STRING_ARRAY, descriptor)
+    except ParameterException as err:
+        raise _type_error(node, name, err) from err
     try:
         value = node.get_parameter(name).value
     except ParameterUninitializedException:
@@ -101,8 +109,31 @@ def declare_string_list(node: Node, name: str, default: Sequence[str], descripti
 
 
 def _declare(node: Node, name: str, default: Any, description: str) -> Any:
-    return node.declare_parameter(name, default,
-                                  ParameterDescriptor(description=description)).value
+    try:
+        return node.declare_parameter(name, default, ParameterDescriptor(
+            description=description, read_only=True)).value
+    except ParameterException as err:
+        raise _type_error(node, name, err) from err
+
+
+def _check_declared(node: Node) -> None:
+    """Refuse a parameter the node does not have (rclpy would ignore the typo silently)."""
+    unknown = undeclared_parameters(node)
+    if unknown:
+        msg = (f'{node.get_name()}: unknown parameter {unknown[0]!r}'
+               + (f' (and {len(unknown) - 1} more)' if len(unknown) > 1 else '')
+               + f'; see `{node.get_name()} --help` for its parameters')
+        raise RecorderConfigError(msg)
+
+
+def _type_error(node: Node, name: str, err: ParameterException) -> RecorderConfigError:
+    """A wrong type in a params file or -p: the one [FATAL] line instead of a traceback.
+
+    rclpy says "Trying to set parameter 'x' to 'y' of type 'STRING', expecting type
+    'INTEGER': x"; the trailing name is dropped.
+    """
+    return RecorderConfigError(
+        f'{node.get_name()}: parameter {name!r}: {str(err).rsplit(": ", 1)[0]}')
 
 
 # -- QoS conversions -------------------------------------------------------------------------
@@ -285,6 +316,7 @@ class BagRecorderNode(Node):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         self._read_parameters()
+        _check_declared(self)  # before the target exists: a typo must not leave an empty bag
         self.output = self._target_path()
         options = WriterOptions(
             compression=self._compression,
@@ -562,7 +594,11 @@ def run_events_node(make_node: Callable[[], Node], args: Sequence[str] | None = 
     """
     from rclpy.experimental import EventsExecutor
 
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except RCLError as err:  # a params file rcl cannot open or parse
+        print(f'[FATAL] {rcl_init_error_text(err)}', file=sys.stderr, flush=True)
+        return 2
     stop = threading.Event()
     handled = (signal.SIGINT, signal.SIGTERM)
     previous = {s: signal.signal(s, lambda *_: stop.set()) for s in handled}
@@ -570,6 +606,7 @@ def run_events_node(make_node: Callable[[], Node], args: Sequence[str] | None = 
     code = 0
     try:
         node = make_node()
+        _check_declared(node)
         executor = EventsExecutor()
         executor.add_node(node)
         while not stop.is_set() and not getattr(node, 'finished', False):

@@ -31,6 +31,7 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -58,6 +59,7 @@ from dlr_hand_control.joint_io import (
     Rejected,
     Rejection,
     gather_state,
+    is_actuated_name,
     joint_limits_rad,
     parse_reference,
 )
@@ -83,6 +85,7 @@ from dlr_hand_control.ros_common import (
     DiagnosticsPublisher,
     RateCounter,
     diagnostic_status,
+    rcl_init_error_text,
     stamp_to_ns,
     steady_clock,
     strip_ros_args,
@@ -120,9 +123,20 @@ class JointControllerNode(Node):
         super().__init__('joint_controller',
                          automatically_declare_parameters_from_overrides=True)
         self._declare_parameters()
-        self._joints = tuple(self._param('joints'))
+        joints = self._param('joints')
+        if not isinstance(joints, list | tuple) or not all(isinstance(n, str) for n in joints):
+            msg = f"parameter 'joints' must be a list of joint names, got {joints!r}"
+            raise ConfigError(msg)
+        self._joints = tuple(joints)
         if not self._joints or len(set(self._joints)) != len(self._joints):
             msg = f'parameter joints must name distinct hand joints, got {self._joints!r}'
+            raise ConfigError(msg)
+        foreign = [name for name in self._joints if not is_actuated_name(name)]
+        if foreign:
+            # Found by the parameter matrix: 'pinky_pip' used to start a controller that
+            # waited forever for a joint no hand has.
+            msg = (f"parameter 'joints': {foreign[0]!r} is not an actuated joint of the hand "
+                   '(<thumb|index|middle|ring>_<abd|mcp|pip>)')
             raise ConfigError(msg)
         self._state_timeout_ns = _positive_ns('state_timeout', self._param('state_timeout'))
         self._stop_ramp_ns = _positive_ns('stop_ramp_time', self._param('stop_ramp_time'))
@@ -666,7 +680,11 @@ def _spin_until_signal(args: Sequence[str]) -> int:
     cycle still publishing at that moment then fails. Here the signal only sets a flag that
     the spin loop checks between callbacks, so the node always ends between two cycles.
     """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except RCLError as err:  # a params file rcl cannot open or parse
+        print(f'[FATAL] {rcl_init_error_text(err)}', file=sys.stderr)
+        return 2
     stop: list[int] = []
     previous = {sig: signal.signal(sig, lambda signum, frame: stop.append(signum))
                 for sig in (signal.SIGINT, signal.SIGTERM)}

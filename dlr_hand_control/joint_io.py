@@ -24,6 +24,7 @@ FloatArray = np.ndarray[Any, np.dtype[np.float64]]
 IntArray = np.ndarray[Any, np.dtype[np.intp]]
 
 _KNOWN_NAMES = frozenset(JOINT_NAMES) | frozenset(DIP_NAMES)
+_ACTUATED_NAMES = frozenset(JOINT_NAMES)
 
 
 class Rejection(StrEnum):
@@ -64,6 +65,11 @@ def _base(name: str) -> str:
 def is_known_name(name: str) -> bool:
     """True for the hand's actuated and coupled joints (also of a second, third hand …)."""
     return _base(name) in _KNOWN_NAMES
+
+
+def is_actuated_name(name: str) -> bool:
+    """True for the hand's 12 actuated joints (also of a second, third hand …), not the DIPs."""
+    return _base(name) in _ACTUATED_NAMES
 
 
 @dataclass

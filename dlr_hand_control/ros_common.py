@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -179,7 +180,12 @@ def run_node(
     finalises files (the bag recorder relies on this). A node whose constructor raises a
     configuration error prints one clear line and exits with code 2.
     """
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except RCLError as err:
+        # A params file rcl cannot open or parse: one line naming the file and the line.
+        print(f'[FATAL] {rcl_init_error_text(err)}', file=sys.stderr)
+        return 2
     node: Node | None = None
     code = 0
     previous_term = signal.getsignal(signal.SIGTERM)
@@ -220,6 +226,27 @@ def run_node(
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def rcl_init_error_text(err: Exception) -> str:
+    """One line for a failed ``rclpy.init``: a params file that is missing or not YAML.
+
+    rcl's text names the file and, for a syntax error, the line; its trailing source
+    locations (``, at .../parse.c:782``) are dropped.
+    """
+    text = str(err).split(', at ')[0]
+    return text.removeprefix('failed to initialize rcl: ')
+
+
+def undeclared_parameters(node: Node) -> list[str]:
+    """Parameters given on the command line or in a params file that the node never declared.
+
+    For nodes that declare every parameter they read: such a key is a typo or a parameter of
+    another node, which rclpy ignores silently.
+    """
+    overrides: dict[str, Any] = getattr(node, '_parameter_overrides', {})
+    return sorted(name for name in overrides if not node.has_parameter(name)
+                  and not name.startswith('qos_overrides.'))
 
 
 def _spin_events(executor: Any, node: Node) -> None:
