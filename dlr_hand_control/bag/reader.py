@@ -129,7 +129,10 @@ class BagReader:
         try:
             reader.open()
         except (AnyReaderError, ReaderError, OSError, KeyError, ValueError) as err:
-            msg = (f'cannot read bag {path}: {err}; if the recorder was killed, '
+            # One line: a broken metadata.yaml gives a multi-line YAML error with a caret
+            # drawing; its words (line and column included) are kept.
+            detail = ' '.join(str(err).replace('^', ' ').split())
+            msg = (f'cannot read bag {path}: {detail}; if the recorder was killed, '
                    f'run `dlr-hand bag-repair {path}`')
             raise BagCorruptError(msg) from err
         self._reader = reader
