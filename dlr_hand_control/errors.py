@@ -13,3 +13,7 @@ class DesignError(ControlError, ValueError):
 
 class ConfigError(ControlError, ValueError):
     """A controller parameter or file is missing, mistyped or out of range."""
+
+
+class FastLoopUnavailableError(ControlError):
+    """The compiled offline loop cannot reproduce the reference for a run (message says why)."""
