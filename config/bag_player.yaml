@@ -16,3 +16,5 @@ bag_player:
     wait_for_subscribers: false # wait until every played topic has a subscriber ...
     wait_timeout_s: 10.0        # [s] ... but at most this long
     progress_period_s: 1.0      # [s] progress log period; 0 = off
+    restamp: false              # move header stamps onto the playback clock (same offset, rate)
+    # use_sim_time: true        # pace the replay by an external /clock (a lockstep hand_sim)

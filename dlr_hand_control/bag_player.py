@@ -5,8 +5,12 @@ Messages are published as the recorded CDR bytes (``Publisher.publish(bytes)``) 
 Options: ``loop``, ``start_offset`` [s of bag time], ``topics`` (include; empty = all),
 ``exclude_topics``, ``remap`` (``['/a:=/b']``), ``publish_clock`` (``/clock`` from bag time at
 ``clock_rate_hz``, so nodes with ``use_sim_time`` follow the replay; a recorded ``/clock`` is
-then not replayed). Each topic's publisher uses the QoS its recorded publishers offered
-(reliability, durability, depth from ``offered_qos_profiles``). Progress is logged every
+then not replayed), ``use_sim_time`` (the other way round: the replay is paced by a ``/clock``
+that someone else publishes, e.g. a lockstep ``hand_sim``, so a recorded glove stream drives a
+simulated hand at its own speed), ``restamp`` (``header.stamp`` of header-first messages moved
+onto the playback clock, by the same offset and rate as the publish times). Each topic's
+publisher uses the QoS its recorded publishers offered (reliability, durability, depth from
+``offered_qos_profiles``). Progress is logged every
 ``progress_period_s``; the node prints a summary line and exits when done unless looping.
 
 Usage::
@@ -29,7 +33,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosbags.interfaces import QosDurability, QosReliability
 from rosgraph_msgs.msg import Clock
 
-from dlr_hand_control.bag import BagError, BagReader
+from dlr_hand_control.bag import BagError, BagReader, read_stamp_ns, with_stamp_ns
 from dlr_hand_control.bag_recorder import (
     _declare,
     declare_string_list,
@@ -100,6 +104,17 @@ class _Stats:
     bag_time_ns: int = 0
     max_late_ns: int = 0
     sum_late_ns: int = 0
+    unstampable: int = 0
+
+
+def _header_first(info: BagInfo, topic: str) -> bool:
+    """Whether the topic's messages start with a ``std_msgs/Header`` (restampable)."""
+    try:
+        msg_class = import_message_type(info.topics[topic].msgtype)
+    except (ImportError, AttributeError):
+        return False
+    fields = list(msg_class.get_fields_and_field_types().items())
+    return bool(fields) and fields[0] == ('header', 'std_msgs/Header')
 
 
 class BagPlayerNode(Node):
@@ -127,6 +142,9 @@ class BagPlayerNode(Node):
                                               'longest wait for subscribers [s]'))
         self._progress_period_s = float(_declare(self, 'progress_period_s', 1.0,
                                                  'progress log period [s]; 0: off'))
+        self._restamp = bool(_declare(self, 'restamp', False,
+                                      'move header stamps onto the playback clock'))
+        self._sim_time = bool(self.get_parameter('use_sim_time').value)
         self.bag = bag or bag_param
         self._check_parameters()
         remaps = parse_remaps(remap_entries)
@@ -167,6 +185,12 @@ class BagPlayerNode(Node):
                                    f'{topic_info.message_count} messages)')
         self._clock_publisher = (self.create_publisher(Clock, '/clock', DEFAULT_QOS)
                                  if self._publish_clock else None)
+        self._restamp_topics = {topic for topic in self._outputs
+                                if self._restamp and _header_first(self.info, topic)}
+        self._sim_now_ns = 0
+        self._sim_clock = threading.Condition()
+        if self._sim_time:
+            self.create_subscription(Clock, '/clock', self._on_clock, DEFAULT_QOS)
         self._stats = _Stats()
         self._stop = threading.Event()
         self.finished = False
@@ -190,6 +214,12 @@ class BagPlayerNode(Node):
             problems.append(f'clock_rate_hz must be > 0, got {self._clock_rate_hz}')
         if self._delay_s < 0.0 or self._wait_timeout_s < 0.0:
             problems.append('delay_s and wait_timeout_s must be >= 0')
+        if self._publish_clock and self._sim_time:
+            problems.append('publish_clock and use_sim_time exclude each other (the player '
+                            'would follow its own /clock)')
+        if self._publish_clock and self._restamp:
+            problems.append('restamp and publish_clock exclude each other (with publish_clock '
+                            'the recorded stamps already match the replayed /clock)')
         if problems:
             msg = f'{NODE_NAME}: ' + '; '.join(problems)
             raise PlayerConfigError(msg)
@@ -224,42 +254,81 @@ class BagPlayerNode(Node):
             self.get_logger().warning(f'no subscriber after {self._wait_timeout_s} s on '
                                       f'{", ".join(idle)}; playing anyway')
 
+    def _on_clock(self, msg: Clock) -> None:
+        with self._sim_clock:
+            self._sim_now_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+            self._sim_clock.notify_all()
+
+    def _wait_sim(self, due_ns: int) -> bool:
+        """Block until the external /clock reaches ``due_ns``; False when stopping."""
+        with self._sim_clock:
+            while self._sim_now_ns < due_ns:
+                if self._stop.is_set():
+                    return False
+                self._sim_clock.wait(0.1)
+        return not self._stop.is_set()
+
     def _play_once(self) -> None:
         stats = self._stats
         start_ns = self.info.start_ns + int(self._start_offset_s * 1e9)
         rate = self._rate
-        clock_period_ns = int(1e9 / self._clock_rate_hz)
-        clock_pub = self._clock_publisher
         publishers = self._outputs
         with BagReader(self.bag) as reader:
             records = reader.records(list(publishers), start_ns=start_ns)
             first = next(records, None)
             if first is None:
                 return
-            wall0 = time.monotonic_ns()
-            next_clock_wall = wall0
+            if self._sim_time:
+                if not self._wait_sim(1):  # the first /clock: sim time starts somewhere
+                    return
+                clock0 = self._sim_now_ns
+            else:
+                clock0 = time.monotonic_ns()
+            # Restamped headers move by the offset between bag time and the node's clock (sim
+            # time under use_sim_time, else system time), at the playback rate.
+            stamp0 = self.get_clock().now().nanoseconds
+            self._next_clock_wall = clock0
             for record in itertools.chain((first,), records):
-                due = wall0 + int((record.log_time_ns - start_ns) / rate)
-                while True:
-                    now = time.monotonic_ns()
-                    if clock_pub is not None and now >= next_clock_wall:
-                        bag_now = start_ns + int((now - wall0) * rate)
-                        clock_pub.publish(Clock(clock=ns_to_stamp(min(bag_now,
-                                                                      record.log_time_ns))))
-                        next_clock_wall = now + clock_period_ns
-                    if now >= due - _EARLY_NS:
-                        break
-                    wake = min(due, next_clock_wall) if clock_pub is not None else due
-                    if self._stop.wait(max(0.0, (wake - now) / 1e9)):
-                        return
-                publishers[record.topic].publish(record.data)
-                late = time.monotonic_ns() - due
+                due = clock0 + int((record.log_time_ns - start_ns) / rate)
+                if not (self._wait_sim(due) if self._sim_time else self._wait_wall(
+                        due, clock0, start_ns, record.log_time_ns)):
+                    return
+                data = record.data
+                if record.topic in self._restamp_topics:
+                    try:
+                        old_ns = read_stamp_ns(data)
+                        data = with_stamp_ns(data, max(0, stamp0 + int(
+                            (old_ns - start_ns) / rate)))
+                    except BagError as err:
+                        stats.unstampable += 1
+                        self.get_logger().warning(
+                            f'not playing a {record.topic} message that cannot be restamped: '
+                            f'{err} [{stats.unstampable} so far]', throttle_duration_sec=1.0)
+                        continue
+                publishers[record.topic].publish(data)
+                late = (self._sim_now_ns if self._sim_time else time.monotonic_ns()) - due
                 stats.published += 1
                 stats.bag_time_ns = record.log_time_ns
                 stats.sum_late_ns += late
                 stats.max_late_ns = max(stats.max_late_ns, late)
-            if clock_pub is not None and stats.bag_time_ns:
-                clock_pub.publish(Clock(clock=ns_to_stamp(stats.bag_time_ns)))
+            if self._clock_publisher is not None and stats.bag_time_ns:
+                self._clock_publisher.publish(Clock(clock=ns_to_stamp(stats.bag_time_ns)))
+
+    def _wait_wall(self, due: int, wall0: int, start_ns: int, log_time_ns: int) -> bool:
+        """Sleep until monotonic ``due``, publishing /clock on the way; False when stopping."""
+        clock_pub = self._clock_publisher
+        clock_period_ns = int(1e9 / self._clock_rate_hz)
+        while True:
+            now = time.monotonic_ns()
+            if clock_pub is not None and now >= self._next_clock_wall:
+                bag_now = start_ns + int((now - wall0) * self._rate)
+                clock_pub.publish(Clock(clock=ns_to_stamp(min(bag_now, log_time_ns))))
+                self._next_clock_wall = now + clock_period_ns
+            if now >= due - _EARLY_NS:
+                return True
+            wake = min(due, self._next_clock_wall) if clock_pub is not None else due
+            if self._stop.wait(max(0.0, (wake - now) / 1e9)):
+                return False
 
     # -- reporting -------------------------------------------------------------------------
 
@@ -282,10 +351,13 @@ class BagPlayerNode(Node):
         elapsed_s = time.monotonic() - self._started_s
         mean_late_ms = stats.sum_late_ns / stats.published / 1e6 if stats.published else 0.0
         state = 'finished' if self._error is None else f'FAILED ({self._error})'
+        clock = 'sim time' if self._sim_time else 'wall time'
+        skipped = f'; {stats.unstampable} not restampable' if stats.unstampable else ''
         print(f'{NODE_NAME}: {state} {self.bag}: published {stats.published} messages on '
               f'{len(self._outputs)} topics in {elapsed_s:.1f} s at rate {self._rate:g}'
-              f'{f", {stats.loops} loops" if self._loop else ""}; timing late by '
-              f'{mean_late_ms:.3f} ms mean, {stats.max_late_ns / 1e6:.3f} ms max', flush=True)
+              f'{f", {stats.loops} loops" if self._loop else ""}; timing ({clock}) late by '
+              f'{mean_late_ms:.3f} ms mean, {stats.max_late_ns / 1e6:.3f} ms max{skipped}',
+              flush=True)
         if self._error is not None:
             self.exit_code = 1
 
@@ -299,8 +371,8 @@ def build_parser() -> argparse.ArgumentParser:
                      '--params-file config/bag_player.yaml -p rate:=2.0'),
         epilog=('parameters: bag, rate, loop, start_offset, topics, exclude_topics, remap, '
                 'publish_clock, clock_rate_hz, delay_s, wait_for_subscribers, wait_timeout_s, '
-                'progress_period_s. Exit codes: 0 done, 1 read failure, 2 bad parameter or '
-                'bag.'),
+                'progress_period_s, restamp, use_sim_time (pace by an external /clock). '
+                'Exit codes: 0 done, 1 read failure, 2 bad parameter or bag.'),
     )
     parser.add_argument('bag', nargs='?', help='bag directory (overrides the bag parameter)')
     return parser

@@ -20,6 +20,7 @@ from .errors import (
 from .msgdefs import MessageDefinition, MessageDefinitionSource
 from .reader import BagInfo, BagReader, BagRecord, TopicInfo, check_bag_dir, read_info
 from .repair import FileRepair, FileStatus, RepairReport, repair_bag
+from .restamp import read_stamp_ns, with_stamp_ns
 from .scan import McapScanner, MessageBlock, ScanReport, scan_counts
 from .writer import BagWriter, ChunkCompression, FileStats, TopicHandle, WriterOptions
 
@@ -49,6 +50,8 @@ __all__ = [
     'WriterOptions',
     'check_bag_dir',
     'read_info',
+    'read_stamp_ns',
     'repair_bag',
     'scan_counts',
+    'with_stamp_ns',
 ]
