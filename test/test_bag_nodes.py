@@ -285,6 +285,9 @@ def test_player_rejects_bad_parameters(ros_harness: RosHarness, tmp_path: Path) 
         'missing': [str(tmp_path / 'nope')],
         'rate': [str(bag), '--ros-args', '-p', 'rate:=0.0'],
         'offset': [str(bag), '--ros-args', '-p', 'start_offset:=5.0'],
+        'clocks': [str(bag), '--ros-args', '-p', 'publish_clock:=true', '-p',
+                   'use_sim_time:=true'],
+        'restamp': [str(bag), '--ros-args', '-p', 'publish_clock:=true', '-p', 'restamp:=true'],
     }
     for name, args in cases.items():
         process = ros_harness.start_node(name, 'bag_player', *args)
@@ -293,6 +296,8 @@ def test_player_rejects_bad_parameters(ros_harness: RosHarness, tmp_path: Path) 
     assert 'does not exist' in ros_harness.log('missing')
     assert 'rate must be > 0' in ros_harness.log('rate')
     assert 'not inside the bag' in ros_harness.log('offset')
+    assert 'publish_clock and use_sim_time exclude each other' in ros_harness.log('clocks')
+    assert 'restamp and publish_clock exclude each other' in ros_harness.log('restamp')
 
 
 @pytest.mark.parametrize('executable', ['bag_recorder', 'bag_player'])
