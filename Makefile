@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv test lint typecheck pytest demo clean
+.PHONY: venv test lint typecheck pytest demo bench clean
 
 venv: $(STAMP)
 
@@ -29,6 +29,11 @@ test: lint typecheck pytest
 # The main job: the teleoperated hand, recorded and analysed (see README.md).
 demo: venv
 	$(BIN)/dlr-hand demo
+
+# Issue 8: every benchmark case beside its baseline (about 8 minutes on a quiet machine); writes
+# bench/results.json and regenerates docs/benchmarks.md. Extra options: make bench BENCH_ARGS=...
+bench: venv
+	$(BIN)/python -m bench.run $(BENCH_ARGS)
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache .mypy_cache .ruff_cache
