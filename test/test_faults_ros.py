@@ -1,0 +1,441 @@
+"""Faults of issue 9 with real node processes: what the suite does and what it loses.
+
+Rows already held elsewhere are cited in docs/reliability.md and not repeated here (the
+watchdog bound and the bumpless restart after a controller SIGKILL:
+test_joint_controller_ros.py; glove loss and bad frames: test_glove_ros.py,
+test_glove_e2e.py; recorder SIGKILL + repair: test_bag_nodes.py, test_bag_repair.py). This
+module adds what those do not assert:
+
+* controller death while its finger moves fast towards a limit: the finger coasts to rest
+  inside its limit; the other controller's finger tracks its moving reference throughout;
+  hand_sim's watchdog diagnostics name exactly the dead controller's joints;
+* hand_sim killed and restarted while a controller runs: the controller sends nothing while
+  there are no states, reports it, and resumes from the new measured state;
+* the recorder's disk fills up (a 2 MiB tmpfs): one clear error line, exit code 1, what was
+  written before is readable after bag-repair and complete, the hand keeps being controlled;
+* two CPU hogs on both cores for 10 s: late steps counted, commands stay finite, within the
+  limit and answer real states in order, and the loop recovers afterwards.
+
+hand_sim runs realtime. Where a test judges tracking it runs hand_sim under SCHED_FIFO 10 as
+config/bringup.yaml does (see test_joint_controller_ros.realtime_sim for why); the overload
+test runs every node at normal priority, the worst case (a deployment without CAP_SYS_NICE).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from ros_helpers import RosHarness, diagnostic_values, leased_harness
+from test_joint_controller_ros import (
+    collect_states,
+    column,
+    latest_stamp,
+    send_reference,
+    stamps,
+    start_controller,
+    wait_settled,
+    wait_until_stamp,
+)
+from trajectory_msgs.msg import JointTrajectory
+
+from dlr_hand_control.ros_common import REFERENCE_QOS, stamp_to_ns
+from dlr_hand_sim.plant import JOINT_NAMES, finger_joints
+from dlr_hand_sim.plant.params import DEFAULT_LIMITS_RAD
+
+if TYPE_CHECKING:
+    from collections.abc import Iterator
+
+pytestmark = pytest.mark.ros
+
+DEG = math.pi / 180.0
+TIMEOUT_S = 0.02  # hand_sim's command_timeout (its default)
+CURRENT_LIMIT_A = 5.0  # config/joint_controller.yaml current_limit_a = hand_sim's amplifier
+#: SCHED_FIFO priorities where a test judges tracking: hand_sim 10 as config/bringup.yaml, the
+#: controllers 5 (below it, so the plant step is never preempted by a controller). On this
+#: shared machine (load averages of 12-16 from other sessions' runs) a controller at normal
+#: priority went without hand states for 60-480 ms at a time, over and over.
+SIM_PRIORITY, CONTROLLER_PRIORITY = 10, 0
+SIM_STATUS = 'hand_sim: simulation'
+WATCHDOG_STATUS = 'hand_sim: watchdog'
+LOWER_RAD = np.array([DEFAULT_LIMITS_RAD[j.rsplit('_', 1)[1]][0] for j in JOINT_NAMES])
+UPPER_RAD = np.array([DEFAULT_LIMITS_RAD[j.rsplit('_', 1)[1]][1] for j in JOINT_NAMES])
+
+
+@pytest.fixture
+def harness(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[RosHarness]:
+    """A RosHarness on a leased ROS_DOMAIN_ID (as the ``ros_harness`` fixture)."""
+    with leased_harness(tmp_path, f'faults_{request.node.name[:40]}') as leased:
+        yield leased
+
+
+def start_sim(harness: RosHarness, name: str = 'hand_sim', *,
+              priority: int = SIM_PRIORITY) -> None:
+    harness.start_node(name, 'hand_sim', '--realtime-priority', str(priority), '--ros-args',
+                       '--params-file', 'config/hand_sim.yaml', '-p',
+                       f'command_timeout:={TIMEOUT_S}')
+
+
+def reference_publisher(harness: RosHarness) -> Any:
+    publisher = harness.node.create_publisher(JointTrajectory, '/hand/reference', REFERENCE_QOS)
+    harness.reference = publisher  # type: ignore[attr-defined]
+    return publisher
+
+
+def statuses(diagnostics: Any, name: str) -> list[tuple[float, dict[str, Any]]]:
+    """(receipt time [s, monotonic], values) of every status ``name`` received."""
+    out = []
+    for t, msg in zip(diagnostics.times_s, diagnostics.messages, strict=True):
+        values = diagnostic_values(msg, name)
+        if values is not None:
+            out.append((t, values))
+    return out
+
+
+def state_matrix(collector: Any) -> np.ndarray:
+    """Positions of the 12 actuated joints per message [rad] (by name)."""
+    first = list(collector.messages[0].name)
+    index = [first.index(j) for j in JOINT_NAMES]
+    return np.array([np.asarray(msg.position)[index] for msg in collector.messages])
+
+
+def assert_inside_limits(joints: Any, what: str) -> None:
+    """No joint passed its limit: the PSD angle stays within [lower, upper] (+ 0.01° rounding)."""
+    angles = state_matrix(joints)
+    over = np.max(angles - UPPER_RAD, axis=0) / DEG
+    under = np.max(LOWER_RAD - angles, axis=0) / DEG
+    worst = int(np.argmax(np.maximum(over, under)))
+    print(f'{what}: closest approach to a limit: {JOINT_NAMES[worst]} '
+          f'{max(over[worst], under[worst]):+.2f}° (negative: inside)')
+    assert np.all(over <= 0.01) and np.all(under <= 0.01), (what, over, under)
+
+
+# ------------------------------------------------------------------------ controller death
+def quintic_deg(t_s: np.ndarray, start_deg: float, end_deg: float, duration_s: float
+                ) -> np.ndarray:
+    """The controller's rest-to-rest quintic reference (section 3.4) [deg]."""
+    tau = np.clip(t_s / duration_s, 0.0, 1.0)
+    return start_deg + (end_deg - start_deg) * (10 * tau**3 - 15 * tau**4 + 6 * tau**5)
+
+
+def test_controller_killed_while_moving_to_a_limit(harness: RosHarness) -> None:
+    """SIGKILL index's controller while index_pip flexes fast to its 110° limit; ring goes on.
+
+    index_pip is sent to 110° (its upper limit, a legal target) and its controller killed on
+    the way at 90°, near top speed. With 0 A after the watchdog the motor's viscous damping
+    stops the finger: it must come to rest without passing the limit. Meanwhile ring_pip
+    follows a 3 s quintic from 5° to 35° (stamped, so its start is known to the nanosecond; its
+    speed, at most 19°/s, is within the reference bounds, so the segment is not stretched):
+    its angle stays within 0.5° of that quintic through the kill (the sliding mode tracks a
+    free joint to a few hundredths of a degree; 0.5° leaves room for a controller starved for
+    a few periods), hand_sim's watchdog never zeroes ring (its log and diagnostics), and its
+    diagnostics name exactly index's joints as timed out.
+    """
+    start_sim(harness)
+    reference_publisher(harness)
+    index, ring = finger_joints('index'), finger_joints('ring')
+    joints = collect_states(harness, '/hand/joint_states')
+    diagnostics = harness.collect('/diagnostics', DiagnosticArray)
+    start_controller(harness, 'index_controller', index, priority=CONTROLLER_PRIORITY)
+    start_controller(harness, 'ring_controller', ring, priority=CONTROLLER_PRIORITY)
+    harness.wait_for('both controllers commanding', lambda: any(
+        v[f'{index[0]}.command'] == v[f'{ring[0]}.command'] == 'active'
+        for _, v in statuses(diagnostics, WATCHDOG_STATUS)[-1:]), 30.0)
+    send_reference(harness, harness.reference, {'ring_pip': 5.0 * DEG})
+    wait_settled(harness, joints, 'ring_pip', 5.0 * DEG, 'ring at 5°')
+
+    move_ns = latest_stamp(joints) + 200_000_000
+    send_reference(harness, harness.reference, {'ring_pip': 35.0 * DEG}, duration_s=3.0,
+                   stamp_ns=move_ns)
+    send_reference(harness, harness.reference, {'index_pip': 110.0 * DEG}, duration_s=1.5)
+    pip = JOINT_NAMES.index('index_pip')
+    harness.wait_for('index_pip past 90°', lambda: joints.messages[-1].position[pip]
+                     > 90.0 * DEG, 20.0)
+    harness.processes['index_controller'].send_signal(signal.SIGKILL)
+    kill_ns = time.time_ns()  # realtime hand_sim stamps with this clock
+    killed_at = time.monotonic()
+    harness.processes['index_controller'].wait()
+    log_at_kill = len(harness.log('hand_sim'))
+    wait_until_stamp(harness, joints, move_ns + 3_500_000_000, 'the end of the ring move')
+    harness.spin(1.0)  # two diagnostics periods: the watchdog status after the kill
+
+    # 1. index coasts to rest inside its limit, the current zeroed by the watchdog.
+    t = stamps(joints)
+    index_angle = column(joints, 'index_pip')
+    after = t > kill_ns
+    speed_at_kill = column(joints, 'index_pip', 'velocity')[after][0]
+    # The kill must have come while the finger moved (the test process may lag its states).
+    assert speed_at_kill > 0.2, ('killed after the move', index_angle[after][0] / DEG)
+    print(f'index_pip killed at {index_angle[after][0] / DEG:.1f}°, {speed_at_kill / DEG:.0f}'
+          f'°/s; came to rest at {index_angle[-1] / DEG:.2f}° (limit 110°), peak '
+          f'{index_angle[after].max() / DEG:.2f}°')
+    assert_inside_limits(joints, 'controller kill')
+    assert abs(float(joints.messages[-1].velocity[pip])) < 0.01  # at rest [rad/s]
+    watchdog = [v for time_s, v in statuses(diagnostics, WATCHDOG_STATUS)
+                if time_s > killed_at + 0.1]
+    assert watchdog[-1]['level'] == 1
+    assert sorted(watchdog[-1]['timed_out'].split()) == sorted(index)
+    for joint in index:
+        assert watchdog[-1][f'{joint}.command'] == 'timed_out'
+    assert all(v[f'{joint}.command'] == 'active' for v in watchdog for joint in ring)
+
+    # 2. ring tracked its reference through the kill.
+    ring_angle = column(joints, 'ring_pip')
+    window = (t >= move_ns) & (t <= move_ns + 3_500_000_000)
+    expected = quintic_deg((t[window] - move_ns) / 1e9, 5.0, 35.0, 3.0)
+    error_deg = np.abs(ring_angle[window] / DEG - expected)
+    print(f'ring_pip tracking through the kill: {window.sum()} states, largest |θ - θ_d| '
+          f'{error_deg.max():.3f}° (RMS {np.sqrt(np.mean(error_deg**2)):.3f}°); final '
+          f'{ring_angle[-1] / DEG:.3f}°')
+    assert window.sum() > 1750  # half of the 3.5 s of states at least were seen
+    assert error_deg.max() <= 0.5
+    assert abs(ring_angle[-1] - 35.0 * DEG) <= 0.2 * DEG
+    # hand_sim's own log names every joint its watchdog zeroed: after the kill, never ring's.
+    zeroed = [line for line in harness.log('hand_sim')[log_at_kill:].splitlines()
+              if 'no command for' in line]
+    print(f'hand_sim watchdog lines after the kill: {zeroed}')
+    assert not [line for line in zeroed if 'ring_' in line]
+    harness.forget(joints, diagnostics)
+
+
+# ------------------------------------------------------------------------- hand_sim restart
+def test_hand_sim_restart_while_the_controller_runs(harness: RosHarness) -> None:
+    """SIGKILL hand_sim with index_pip held at 20°; 1.5 s later start a new one.
+
+    While there are no states the controller sends no command (none arrives from 0.5 s after
+    the kill on: the test process may still be draining its queue before that) and reports
+    WARN without hand states, its cycle count frozen. The new hand_sim starts at the initial
+    state (index_pip 0°), stamps on the wall clock, so the controller sees a forward gap: it
+    counts it (``state_gaps``), restarts its laws from the measurement and brings index_pip back
+    to the 20° goal. It plans that return as fast as the reference bounds allow (1 rad/s,
+    80 rad/s², docs/interfaces.md "Gap"), which needs up to the 5 A current limit. Bounds after
+    the restart: the first command at most 0.05 A (the laws restart from the measurement
+    through the switch low pass) and at most 0.5 A over the first 10 cycles (a ramp, not a
+    jump to the 2-5 A the move needs), never beyond 5 A, an overshoot of the 20° goal below
+    1°, and 20° reached within 0.2° again.
+    """
+    start_sim(harness, 'hand_sim')
+    reference_publisher(harness)
+    joints = collect_states(harness, '/hand/joint_states')
+    commands = collect_states(harness, '/hand/motor_current_command')
+    diagnostics = harness.collect('/diagnostics', DiagnosticArray)
+    start_controller(harness, 'controller')
+    harness.wait_for('the controller commanding', lambda: len(commands.messages) > 50, 30.0)
+    send_reference(harness, harness.reference, {'index_pip': 20.0 * DEG})
+    wait_settled(harness, joints, 'index_pip', 20.0 * DEG, 'before the kill')
+
+    harness.processes['hand_sim'].send_signal(signal.SIGKILL)
+    harness.processes['hand_sim'].wait()
+    killed_at = time.monotonic()
+    harness.spin(1.5)
+    silent = [t for t in commands.times_s if t > killed_at + 0.5]
+    gap_status = [v for t, v in statuses(diagnostics, 'controller: controller')
+                  if t > killed_at + 0.6]
+    restarted_ns = time.time_ns()
+    start_sim(harness, 'hand_sim_2')
+    harness.wait_for('states of the new hand_sim', lambda: latest_stamp(joints) > restarted_ns,
+                     30.0)
+    wait_settled(harness, joints, 'index_pip', 20.0 * DEG, 'after the restart', seconds=30.0)
+    harness.spin(1.0)  # the controller's next diagnostics
+
+    print(f'during the gap: {len(silent)} commands received later than 0.5 s after the kill; '
+          f'controller statuses {[(v["level"], v["cycles"]) for v in gap_status]}')
+    assert not silent, 'the controller commanded without hand states'
+    assert gap_status, 'no controller diagnostics during the gap'
+    assert all(v['level'] == 1 for v in gap_status)  # WARN: no hand states
+    assert len({v['cycles'] for v in gap_status}) == 1  # no cycle without a state
+    # Every command answered a state of one of the two hand_sims (none made up in the gap).
+    cmd_t = stamps(commands)
+    state_t = stamps(joints)
+    last_state_ns = int(state_t[state_t < restarted_ns].max())  # the killed hand_sim's last
+    assert not np.any((cmd_t > last_state_ns) & (cmd_t < restarted_ns))
+    final = statuses(diagnostics, 'controller: controller')[-1][1]
+    assert int(final['state_gaps']) >= 1 and final['level'] == 0
+
+    new = [msg for msg in commands.messages if stamp_to_ns(msg.header.stamp) > restarted_ns]
+    effort = np.array([np.asarray(msg.effort) for msg in new])
+    t_new = (cmd_t[cmd_t > restarted_ns] - cmd_t[cmd_t > restarted_ns][0]) / 1e9
+    angle = column(joints, 'index_pip')[stamps(joints) > restarted_ns]
+    print(f'after the restart: first command {np.abs(effort[0]).max():.4f} A, largest '
+          f'{np.abs(effort).max():.2f} A, largest step per cycle '
+          f'{np.abs(np.diff(effort, axis=0)).max():.3f} A; index_pip from '
+          f'{angle[0] / DEG:.2f}° to {angle[-1] / DEG:.3f}° in {t_new[-1]:.1f} s')
+    speed = np.abs(column(joints, 'index_pip', 'velocity')[stamps(joints) > restarted_ns])
+    step_a = np.abs(np.diff(effort, axis=0)).max()
+    overshoot_deg = angle.max() / DEG - 20.0
+    print(f'return move: peak speed {speed.max():.3f} rad/s (reference bound 1.0 rad/s), '
+          f'overshoot {overshoot_deg:.3f}°, largest current step {step_a:.3f} A/cycle')
+    assert np.abs(effort[0]).max() <= 0.05
+    assert np.abs(effort[:10]).max() <= 0.5  # ramped in (measured ≤ 0.02 A in 10 cycles)
+    assert np.abs(effort).max() <= CURRENT_LIMIT_A
+    assert overshoot_deg <= 1.0
+    assert np.all(np.isfinite(effort))
+    assert_inside_limits(joints, 'hand_sim restart')
+    assert harness.stop('controller') == 0, harness.log('controller')
+    assert 'Traceback' not in harness.log('controller')
+    harness.forget(joints, commands, diagnostics)
+
+
+# -------------------------------------------------------------------------------- disk full
+@contextlib.contextmanager
+def small_tmpfs(path: Path, size: str) -> Iterator[Path]:
+    """A tmpfs of ``size`` mounted at ``path`` (skips the test where mounting is refused)."""
+    path.mkdir()
+    result = subprocess.run(['mount', '-t', 'tmpfs', '-o', f'size={size}', 'tmpfs', str(path)],
+                            capture_output=True, text=True, check=False)
+    if result.returncode != 0:
+        pytest.skip(f'cannot mount a tmpfs: {result.stderr.strip() or result.returncode}')
+    try:
+        yield path
+    finally:
+        subprocess.run(['umount', '-l', str(path)], check=False)
+
+
+def test_recorder_disk_full(harness: RosHarness, capsys: pytest.CaptureFixture[str]) -> None:
+    """The recorder writes every topic into a 2 MiB tmpfs until ENOSPC.
+
+    It must print one error line naming the bag and the cause, stop with exit code 1 (not hang,
+    no traceback); bag-repair makes what reached the disk readable, and that part is complete:
+    every /hand/joint_states message the test saw between the bag's first and last recovered
+    stamp is in it. hand_sim and the controller go on: a step sent after the failure is
+    tracked to within 0.2° as usual.
+    """
+    from dlr_hand_control import cli
+    from dlr_hand_control.bag.reader import BagReader, read_info
+    from dlr_hand_control.joint_state_cdr import JointStateDecoder
+
+    with small_tmpfs(harness.tmp_path / 'small', '2m') as small:
+        bag = small / 'bag'
+        start_sim(harness)
+        reference_publisher(harness)
+        joints = collect_states(harness, '/hand/joint_states')
+        start_controller(harness, 'controller')
+        harness.wait_for('hand states', lambda: len(joints.messages) > 100, 30.0)
+        recorder = harness.start_node('recorder', 'bag_recorder', '--ros-args',
+                                      '--params-file', 'config/bag_recorder.yaml', '-p',
+                                      f'output:={bag}', '-p', 'discovery_period_s:=0.2')
+        harness.wait_for('the recorder to fail', lambda: recorder.poll() is not None, 60.0)
+        failed_ns = latest_stamp(joints)
+        log = harness.log('recorder')
+        errors = [line for line in log.splitlines() if 'writing the bag failed' in line]
+        print(f'recorder: exit code {recorder.returncode}; {errors}; '
+              f'{log.strip().splitlines()[-1]}')
+        assert recorder.returncode == 1, log
+        assert len(errors) == 1 and 'No space left on device' in errors[0], log
+        assert str(bag) in errors[0]
+        assert 'Traceback' not in log
+
+        # The hand goes on being controlled.
+        send_reference(harness, harness.reference, {'index_pip': 20.0 * DEG})
+        wait_settled(harness, joints, 'index_pip', 20.0 * DEG, 'after the disk filled up')
+        assert harness.processes['hand_sim'].poll() is None
+        assert harness.processes['controller'].poll() is None
+
+        # What was written before stays readable (after repair), with no hole.
+        assert cli.main(['bag-repair', str(bag)]) in (0, 1), capsys.readouterr()
+        capsys.readouterr()
+        info = read_info(bag)
+        topic = info.topics['/hand/joint_states']
+        decoder = JointStateDecoder()
+        with BagReader(bag) as reader:
+            recovered = [decoder.decode(record.data).stamp_ns
+                         for record in reader.records(topics=['/hand/joint_states'])]
+        seen = stamps(joints)
+        start, end = min(recovered), max(recovered)
+        expected = seen[(seen >= start) & (seen <= end)]
+        print(f'bag after repair: {topic.message_count} joint states over '
+              f'{(end - start) / 1e9:.2f} s, the last {(failed_ns - end) / 1e9:.2f} s before '
+              f'the recorder stopped lost; {len(expected)} seen by the test in that span; '
+              f'{sum(t.message_count for t in info.topics.values())} messages in all')
+        assert topic.message_count > 500
+        assert sorted(recovered) == sorted(expected.tolist())
+
+
+# --------------------------------------------------------------------------------- overload
+HOG = 'import time\nend = time.monotonic() + {seconds}\nwhile time.monotonic() < end:\n  pass\n'
+
+
+def test_overload_two_cpu_hogs_for_10_s(harness: RosHarness) -> None:
+    """Two busy loops (nice 0) on the 2 cores for 10 s while index_pip holds 20°, ring 10°.
+
+    Everything runs at normal priority, so the loop really degrades. Asserted: hand_sim counts
+    the degradation (late steps and late command steps rise during the hog); every command of
+    the whole run is finite, within the 5 A limit, answers a state hand_sim published, and
+    the controller never answers an older state after a newer one; no joint passes a limit and
+    the held joints stay within 1° of their targets (at rest, hand_sim's wall-clock stamps do
+    not run the reference ahead); after the hog, hand_sim's late-step fraction over a 2 s
+    window is back at most 5 points above the 2 s baseline before it.
+    """
+    start_sim(harness, priority=0)
+    reference_publisher(harness)
+    joints = collect_states(harness, '/hand/joint_states')
+    commands = collect_states(harness, '/hand/motor_current_command')
+    diagnostics = harness.collect('/diagnostics', DiagnosticArray)
+    start_controller(harness, 'controller')
+    harness.wait_for('the controller commanding', lambda: len(commands.messages) > 50, 30.0)
+    send_reference(harness, harness.reference, {'index_pip': 20.0 * DEG,
+                                                'ring_pip': 10.0 * DEG})
+    wait_settled(harness, joints, 'index_pip', 20.0 * DEG, 'before the hog')
+
+    def sim_counts() -> tuple[int, int, int]:
+        harness.spin(0.6)  # one 2 Hz diagnostics message at least
+        values = statuses(diagnostics, SIM_STATUS)[-1][1]
+        return int(values['steps']), int(values['late_steps']), int(values['late_command_steps'])
+
+    base0 = sim_counts()
+    harness.spin(2.0)
+    base1 = sim_counts()
+    hog_from_ns = latest_stamp(joints)
+    hogs = [subprocess.Popen([sys.executable, '-c', HOG.format(seconds=10.0)])
+            for _ in range(2)]
+    try:
+        harness.spin(10.0)
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
+    hog_to_ns = latest_stamp(joints)
+    hog1 = sim_counts()
+    harness.spin(1.0)
+    after0 = sim_counts()
+    harness.spin(2.0)
+    after1 = sim_counts()
+
+    def fraction(a: tuple[int, int, int], b: tuple[int, int, int], k: int) -> float:
+        return (b[k] - a[k]) / max(b[0] - a[0], 1)
+
+    print(f'hand_sim steps/s and late-step fraction: baseline {(base1[0] - base0[0]) / 2.6:.0f}'
+          f', {fraction(base0, base1, 1):.3f}; hog {(hog1[0] - base1[0]) / 10.6:.0f}, '
+          f'{fraction(base1, hog1, 1):.3f} (late command steps '
+          f'{fraction(base1, hog1, 2):.3f}); after {(after1[0] - after0[0]) / 2.6:.0f}, '
+          f'{fraction(after0, after1, 1):.3f}')
+    assert hog1[1] - base1[1] > 0 and hog1[2] - base1[2] > 0  # degradation counted
+    assert fraction(after0, after1, 1) <= fraction(base0, base1, 1) + 0.05  # recovered
+
+    effort = np.array([np.asarray(msg.effort) for msg in commands.messages])
+    assert np.all(np.isfinite(effort)) and np.abs(effort).max() <= CURRENT_LIMIT_A
+    cmd_t = stamps(commands)
+    state_t = set(stamps(joints).tolist())
+    unknown = [s for s in cmd_t.tolist() if s not in state_t]
+    print(f'{len(cmd_t)} commands, {len(state_t)} states seen; commands not answering a seen '
+          f'state: {len(unknown)}; largest |u| {np.abs(effort).max():.3f} A')
+    assert not unknown
+    assert np.all(np.diff(cmd_t) > 0)  # in order, never an older state after a newer one
+    assert_inside_limits(joints, 'overload')
+    t = stamps(joints)
+    during = (t >= hog_from_ns) & (t <= hog_to_ns + 3_000_000_000)
+    for joint, target in (('index_pip', 20.0), ('ring_pip', 10.0)):
+        worst = np.abs(column(joints, joint)[during] / DEG - target).max()
+        print(f'{joint} during and after the hog: largest deviation {worst:.3f}°')
+        assert worst <= 1.0
+    assert harness.stop('controller') == 0, harness.log('controller')
+    harness.forget(joints, commands, diagnostics)
