@@ -309,7 +309,13 @@ class BagWriter:
         writer, self._writer = self._writer, None
         self._closed = True
         if writer is not None:
-            writer.abort()
+            try:
+                writer.abort()
+            except OSError as err:
+                # The buffered tail cannot be flushed, e.g. the disk is full: the files are
+                # closed anyway and what reached the disk stays repairable.
+                msg = f'aborting bag {self.path}: {err.strerror or err}'
+                raise BagWriteError(msg) from err
 
     def __enter__(self) -> Self:
         self.open()
