@@ -21,8 +21,9 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from dlr_hand_control.errors import ConfigError, DesignError
+from dlr_hand_control.errors import ConfigError, DesignError, FastLoopUnavailableError
 from dlr_hand_control.experiments import EXPERIMENT_NAMES, run_experiment
+from dlr_hand_control.experiments.runner import ENGINE_ENV, ENGINES
 
 if TYPE_CHECKING:
     import argparse
@@ -57,6 +58,10 @@ def register(subparsers: Any) -> None:
                         help='fig7b: switch the dynamic reference off')
     parser.add_argument('--no-observer', action='store_true',
                         help='fig7d: position control only (no parallel observer)')
+    parser.add_argument('--engine', choices=ENGINES, default=None,
+                        help='offline: auto (compiled loop when it reproduces the case, the '
+                             'default), fast, or reference (the numpy classes); default from '
+                             f'{ENGINE_ENV} (docs/benchmarks.md)')
     parser.add_argument('--realtime', action='store_true',
                         help='over ROS: hand_sim in realtime mode (wall-clock loop) instead of '
                              'lockstep (deterministic, simulation time)')
@@ -76,8 +81,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         result, recording = run_experiment(
             args.name, backlash_compensation=not args.no_backlash_compensation,
-            observer=not args.no_observer, config_path=args.config, dt_s=1.0 / args.rate)
-    except (ConfigError, DesignError) as err:
+            observer=not args.no_observer, config_path=args.config, dt_s=1.0 / args.rate,
+            engine=args.engine)
+    except (ConfigError, DesignError, FastLoopUnavailableError) as err:
         print(f'dlr-hand experiment: {err}', file=sys.stderr)
         return 2
     elapsed = time.perf_counter() - started

@@ -307,8 +307,10 @@ def step_joints(c: FloatArray, x: FloatArray, meas: FloatArray, ref: FloatArray,
                  + c[C_B_D, j] * (c[C_VELOCITY_WEIGHT, j] * vel - joint_speed)
                  + c[C_K_D, j] * (pos - ja) + effort)
         tau_e = tau_d - torque
-        dynamics_nm = (c[C_REFLECTED_INERTIA, j] * acc + c[C_REFLECTED_DAMPING, j] * mv
-                       + c[C_REFLECTED_FRICTION, j] * math.tanh(mv / c[C_FRICTION_VELOCITY, j]))
+        dynamics_nm = c[C_REFLECTED_INERTIA, j] * acc + c[C_REFLECTED_DAMPING, j] * mv
+        friction_nm = c[C_REFLECTED_FRICTION, j]
+        if friction_nm != 0.0:  # off by default; 0·tanh(...) adds an exact 0, tanh is slow
+            dynamics_nm = dynamics_nm + friction_nm * math.tanh(mv / c[C_FRICTION_VELOCITY, j])
         imp = ((dynamics_nm + tau_d) / c[C_TORQUE_PER_AMP, j] + c[C_KP, j] * tau_e
                + integrator)
         law = imp if contact else smc

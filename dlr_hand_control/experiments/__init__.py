@@ -29,7 +29,7 @@ if TYPE_CHECKING:
     from pathlib import Path
 
     from dlr_hand_control.control import ControllerConfig
-    from dlr_hand_control.experiments.runner import SteppedController
+    from dlr_hand_control.experiments.runner import Engine, SteppedController
     from dlr_hand_sim.plant import PlantParams
 
 
@@ -58,6 +58,7 @@ def run_experiment(
     dt_s: float = 1e-3,
     obstacle_stiffness_nm_per_rad: float = OBSTACLE_STIFFNESS_NM_PER_RAD,
     controller_factory: Callable[[ControllerConfig], SteppedController] | None = None,
+    engine: Engine | None = None,
 ) -> tuple[ExperimentResult, Recording]:
     """Run one experiment offline and compute its metrics.
 
@@ -71,13 +72,15 @@ def run_experiment(
         obstacle_stiffness_nm_per_rad: K_e of the scenario's obstacles [N·m/rad].
         controller_factory: Builds the controller from the loaded config (default: the
             parallel controller); e.g. a baseline position controller.
+        engine: ``auto`` (default), ``fast`` or ``reference``: how the loop is stepped
+            (:func:`~dlr_hand_control.experiments.runner.run_scenario`).
     """
     scenario = build_scenario(name, backlash_compensation=backlash_compensation,
                               observer=observer)
     recording = run_scenario(
         scenario, config_path=config_path, plant_params=plant_params, dt_s=dt_s,
         obstacle_stiffness_nm_per_rad=obstacle_stiffness_nm_per_rad,
-        controller_factory=controller_factory)
+        controller_factory=controller_factory, engine=engine)
     return METRICS[name](recording), recording
 
 

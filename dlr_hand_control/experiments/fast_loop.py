@@ -180,6 +180,9 @@ class FastClosedLoop:
         state = plant.initial_state(start)
         measurement = plant.measure(state)
         memory = controller.initial_state(measurement)
+        if np.any(memory.needs_init):
+            msg = 'a non-finite start state: the reference controller re-initialises it'
+            raise FastLoopUnavailableError(msg)
         table = _reference_table(start, retargets, self.dt_s)
         plant_state = np.array([state.current_a, state.motor_angle_rad,
                                 state.motor_velocity_rad_s, state.joint_angle_rad,

@@ -8,8 +8,9 @@ their start angle.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any, Literal, Protocol
 
 import numpy as np
 
@@ -22,6 +23,7 @@ from dlr_hand_control.control import (
     retarget,
 )
 from dlr_hand_control.control.controller import ControllerStatus
+from dlr_hand_control.errors import ConfigError
 from dlr_hand_control.experiments.scenarios import (
     JOINT,
     OBSTACLE_DAMPING_NM_S_PER_RAD,
@@ -39,6 +41,14 @@ if TYPE_CHECKING:
     from dlr_hand_sim.plant import PlantParams
 
 FloatArray = np.ndarray[Any, np.dtype[np.float64]]
+
+#: How :func:`run_scenario` steps the loop: ``auto`` = the compiled loop
+#: (:mod:`.fast_loop`) when it reproduces this case, else the numpy reference classes;
+#: ``fast`` = the compiled loop or an error; ``reference`` = always the numpy classes.
+Engine = Literal['auto', 'fast', 'reference']
+ENGINES: tuple[Engine, ...] = ('auto', 'fast', 'reference')
+#: Environment variable that sets the default engine (e.g. ``reference`` for a sweep).
+ENGINE_ENV = 'DLR_HAND_OFFLINE_ENGINE'
 
 
 class SteppedController(Protocol):
@@ -123,6 +133,7 @@ def run_scenario(
     dt_s: float = 1e-3,
     obstacle_stiffness_nm_per_rad: float = OBSTACLE_STIFFNESS_NM_PER_RAD,
     controller_factory: Callable[[ControllerConfig], SteppedController] | None = None,
+    engine: Engine | None = None,
 ) -> Recording:
     """Run ``scenario`` offline and record every cycle.
 
@@ -135,7 +146,33 @@ def run_scenario(
         obstacle_stiffness_nm_per_rad: K_e of the scenario's obstacles [N·m/rad].
         controller_factory: Builds the controller from the loaded config (default:
             :class:`ParallelController`); e.g. a baseline position controller.
+        engine: ``auto``, ``fast`` or ``reference`` (see :data:`Engine`); default: the
+            ``DLR_HAND_OFFLINE_ENGINE`` environment variable, else ``auto``. Both paths give
+            the same recording (test/test_fast_loop.py); ``auto`` falls back to the
+            reference for another controller, sensor noise, or a fault during the run.
+
+    Raises:
+        ConfigError: for an unknown engine.
+        FastLoopUnavailableError: with ``engine='fast'`` when the compiled loop cannot
+            reproduce this case.
     """
+    chosen = resolve_engine(engine)
+    if chosen != 'reference':
+        from dlr_hand_control.errors import FastLoopUnavailableError
+        from dlr_hand_control.experiments.fast_loop import run_scenario_fast
+
+        if controller_factory is not None:
+            if chosen == 'fast':
+                msg = 'the compiled loop runs the parallel controller only'
+                raise FastLoopUnavailableError(msg)
+        else:
+            try:
+                return run_scenario_fast(
+                    scenario, config_path=config_path, plant_params=plant_params, dt_s=dt_s,
+                    obstacle_stiffness_nm_per_rad=obstacle_stiffness_nm_per_rad)
+            except FastLoopUnavailableError:
+                if chosen == 'fast':
+                    raise
     plant = build_plant(scenario, plant_params,
                         obstacle_stiffness_nm_per_rad=obstacle_stiffness_nm_per_rad)
     names = plant.joint_names
@@ -174,6 +211,17 @@ def run_scenario(
         time_s=np.arange(steps, dtype=np.float64) * dt_s, stamp_ns=stamps, signals=signals,
         backlash_rad=float(plant.params.transmission.backlash_rad[index]),
         current_limit_a=float(config.arrays.current_limit_a[index]), config=config)
+
+
+def resolve_engine(engine: str | None) -> Engine:
+    """``engine``, or the ``DLR_HAND_OFFLINE_ENGINE`` default, checked."""
+    value = engine if engine is not None else os.environ.get(ENGINE_ENV, '') or 'auto'
+    for known in ENGINES:
+        if value == known:
+            return known
+    source = 'engine' if engine is not None else ENGINE_ENV
+    msg = f'{source} must be one of {", ".join(ENGINES)}, got {value!r}'
+    raise ConfigError(msg)
 
 
 def _allocate(steps: int, count: int) -> dict[str, np.ndarray[Any, Any]]:
