@@ -295,14 +295,24 @@ def median(values: Iterable[float]) -> float:
     return finite[mid] if len(finite) % 2 else 0.5 * (finite[mid - 1] + finite[mid])
 
 
-def target(name: str, value: float, op: str, goal: float, unit: str) -> dict[str, Any]:
-    """One target entry of a case result; ``met`` is false for a NaN value."""
+def target(name: str, value: float, op: str, goal: float, unit: str, *,
+           baseline: float | None = None, ratio: float | None = None) -> dict[str, Any]:
+    """One target entry of a case result; ``met`` is false for a NaN value.
+
+    ``baseline`` and ``ratio`` (optional keys of the entry) are the baseline figure and the
+    ratio that belong to this target, shown beside it in the summary table.
+    """
     if op not in {'>=', '<='}:
         msg = f'target op must be >= or <=, got {op!r}'
         raise ValueError(msg)
     met = math.isfinite(value) and (value >= goal if op == '>=' else value <= goal)
-    return {'name': name, 'value': float(value), 'op': op, 'target': float(goal), 'met': met,
-            'unit': unit}
+    entry: dict[str, Any] = {'name': name, 'value': float(value), 'op': op,
+                             'target': float(goal), 'met': met, 'unit': unit}
+    if baseline is not None:
+        entry['baseline'] = float(baseline)
+    if ratio is not None:
+        entry['ratio'] = float(ratio)
+    return entry
 
 
 def ratio(value: float, baseline: float) -> float:
