@@ -24,7 +24,10 @@ test runs every node at normal priority, the worst case (a deployment without CA
 from __future__ import annotations
 
 import contextlib
+import itertools
 import math
+import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -300,20 +303,33 @@ def small_tmpfs(path: Path, size: str) -> Iterator[Path]:
         subprocess.run(['umount', '-l', str(path)], check=False)
 
 
-def test_recorder_disk_full(harness: RosHarness, capsys: pytest.CaptureFixture[str]) -> None:
-    """The recorder writes every topic into a 2 MiB tmpfs until ENOSPC.
+def _log_time_ns(line: str) -> int:
+    """The ROS log time of a log line ``[LEVEL] [sec.nanosec] [node]: ...`` [ns]."""
+    match = re.search(r'\[(\d+)\.(\d{9})\]', line)
+    assert match, line
+    return int(match.group(1)) * 1_000_000_000 + int(match.group(2))
 
-    It must print one error line naming the bag and the cause, stop with exit code 1 (not hang,
-    no traceback); bag-repair makes what reached the disk readable, and that part is complete:
-    every /hand/joint_states message the test saw between the bag's first and last recovered
-    stamp is in it. hand_sim and the controller go on: a step sent after the failure is
-    tracked to within 0.2° as usual.
+
+def test_recorder_disk_full(harness: RosHarness, capsys: pytest.CaptureFixture[str]) -> None:
+    """The recorder writes every topic into a 2 MiB tmpfs that a file already fills but 256 kB.
+
+    (The free space is small so that ENOSPC comes within seconds: zstd packs the suite's
+    topics to about 70 kB/s.) The recorder must print one error line naming the bag and the
+    cause and stop with exit code 1 (no hang, no traceback). On the full disk bag-repair cannot
+    write its rebuilt file and says why; copied where there is room the bag repairs and reads,
+    and what it holds is complete: between any two of hand_sim's diagnostics in the bag, it
+    holds exactly as many /hand/joint_states as hand_sim's step counter advanced (±1 for a step
+    on the boundary). Lost: the chunks still open at the failure, at most 1.5 s before the
+    error (chunks close after 0.5 s; the one being written when the disk filled is lost too).
+    hand_sim and the controller go on: a step sent after the failure is tracked to 0.2°.
     """
     from dlr_hand_control import cli
     from dlr_hand_control.bag.reader import BagReader, read_info
     from dlr_hand_control.joint_state_cdr import JointStateDecoder
 
     with small_tmpfs(harness.tmp_path / 'small', '2m') as small:
+        free = shutil.disk_usage(small).free
+        (small / 'filler').write_bytes(b'\0' * (free - 256 * 1024))
         bag = small / 'bag'
         start_sim(harness)
         reference_publisher(harness)
@@ -324,7 +340,6 @@ def test_recorder_disk_full(harness: RosHarness, capsys: pytest.CaptureFixture[s
                                       '--params-file', 'config/bag_recorder.yaml', '-p',
                                       f'output:={bag}', '-p', 'discovery_period_s:=0.2')
         harness.wait_for('the recorder to fail', lambda: recorder.poll() is not None, 60.0)
-        failed_ns = latest_stamp(joints)
         log = harness.log('recorder')
         errors = [line for line in log.splitlines() if 'writing the bag failed' in line]
         print(f'recorder: exit code {recorder.returncode}; {errors}; '
@@ -340,24 +355,39 @@ def test_recorder_disk_full(harness: RosHarness, capsys: pytest.CaptureFixture[s
         assert harness.processes['hand_sim'].poll() is None
         assert harness.processes['controller'].poll() is None
 
-        # What was written before stays readable (after repair), with no hole.
-        assert cli.main(['bag-repair', str(bag)]) in (0, 1), capsys.readouterr()
         capsys.readouterr()
-        info = read_info(bag)
-        topic = info.topics['/hand/joint_states']
-        decoder = JointStateDecoder()
-        with BagReader(bag) as reader:
-            recovered = [decoder.decode(record.data).stamp_ns
-                         for record in reader.records(topics=['/hand/joint_states'])]
-        seen = stamps(joints)
-        start, end = min(recovered), max(recovered)
-        expected = seen[(seen >= start) & (seen <= end)]
-        print(f'bag after repair: {topic.message_count} joint states over '
-              f'{(end - start) / 1e9:.2f} s, the last {(failed_ns - end) / 1e9:.2f} s before '
-              f'the recorder stopped lost; {len(expected)} seen by the test in that span; '
-              f'{sum(t.message_count for t in info.topics.values())} messages in all')
-        assert topic.message_count > 500
-        assert sorted(recovered) == sorted(expected.tolist())
+        in_place = cli.main(['bag-repair', str(bag)])
+        output = capsys.readouterr()
+        print(f'bag-repair on the full disk: exit code {in_place}: {output.err.strip()}')
+        assert in_place == 1 and 'No space left on device' in output.err
+        copy = harness.tmp_path / 'copy'
+        shutil.copytree(bag, copy)
+    assert cli.main(['bag-repair', str(copy)]) == 0, capsys.readouterr()
+    capsys.readouterr()
+    info = read_info(copy)
+    decoder = JointStateDecoder()
+    steps: list[tuple[int, int]] = []
+    with BagReader(copy) as reader:
+        recovered = np.array([decoder.decode(record.data).stamp_ns
+                              for record in reader.records(topics=['/hand/joint_states'])])
+        for record in reader.records(topics=['/diagnostics']):
+            msg = reader.deserialize(record)
+            values = diagnostic_values(msg, SIM_STATUS)
+            if values is not None:
+                steps.append((stamp_to_ns(msg.header.stamp), int(values['steps'])))
+    end_ns = int(recovered.max())
+    lost_s = (_log_time_ns(errors[0]) - end_ns) / 1e9
+    mismatch = [int(np.count_nonzero((recovered > t0) & (recovered <= t1))) - (n1 - n0)
+                for (t0, n0), (t1, n1) in itertools.pairwise(steps) if t1 <= end_ns]
+    total = sum(t.message_count for t in info.topics.values())
+    print(f'bag after repair: {recovered.size} joint states over '
+          f'{(end_ns - recovered.min()) / 1e9:.2f} s, {total} messages in all; lost the '
+          f'last {lost_s:.2f} s before the '
+          f'error; states vs hand_sim steps in {len(mismatch)} diagnostics intervals: '
+          f'differences {sorted(set(mismatch))}')
+    assert recovered.size > 500
+    assert len(mismatch) >= 2 and all(abs(d) <= 1 for d in mismatch)
+    assert 0.0 <= lost_s <= 1.5
 
 
 # --------------------------------------------------------------------------------- overload
