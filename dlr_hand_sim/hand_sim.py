@@ -325,7 +325,8 @@ class HandSimNode(Node):
             return
         result = commands.submit(
             msg.names, msg.effort, msg.stamp_ns, now_ns,
-            expected_stamp_ns=self._gate.state_stamp_ns if self._lockstep else None)
+            expected_stamp_ns=self._gate.state_stamp_ns if self._lockstep else None,
+            latest_stamp_ns=None if self._lockstep else self._last_stamp_ns)
         if isinstance(result, RejectReason):
             self._log_reject(result, msg, now_ns)
             return

@@ -75,7 +75,7 @@ class RejectReason(IntEnum):
     UNKNOWN_JOINT = 3    #: a name that is not a simulated joint
     NON_FINITE = 4       #: NaN or ±Inf current
     STALE_STAMP = 5      #: older than this joint's last command, or (lockstep) than the state
-    FUTURE_STAMP = 6     #: lockstep only: newer than the latest published state
+    FUTURE_STAMP = 6     #: newer than the latest published state (answers no state)
     MALFORMED = 7        #: bytes that do not decode as a JointState
 
     @property
@@ -319,6 +319,7 @@ class CommandTable:
         now_ns: int,
         *,
         expected_stamp_ns: int | None = None,
+        latest_stamp_ns: int | None = None,
     ) -> IndexArray | RejectReason:
         """Apply one command message, or reject it whole.
 
@@ -331,6 +332,10 @@ class CommandTable:
                 command must carry exactly this stamp (older: stale, newer: future). Realtime
                 (None): a stamped command older than a joint's last command is stale
                 (out of order).
+            latest_stamp_ns: Realtime: the stamp of the latest published state; a stamped
+                command newer than it answers no state and is rejected as future. Without
+                this check one command stamped, say, a year ahead made every later command of
+                its joints stale, so the real controller was locked out (found by fuzzing).
 
         Returns:
             The indices of the joints set, or the reason of the rejection (also counted).
@@ -349,6 +354,8 @@ class CommandTable:
                     return self._reject(RejectReason.STALE_STAMP)
                 if stamp_ns > expected_stamp_ns:
                     return self._reject(RejectReason.FUTURE_STAMP)
+            elif latest_stamp_ns is not None and stamp_ns > latest_stamp_ns:
+                return self._reject(RejectReason.FUTURE_STAMP)
             elif stamp_ns < self.stamp_ns[indices].max():
                 return self._reject(RejectReason.STALE_STAMP)
         self.current_a[indices] = values

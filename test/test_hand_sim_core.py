@@ -123,6 +123,16 @@ def test_realtime_out_of_order_stamps_are_stale():
     assert not isinstance(commands.submit(['index_pip'], [3.0], 0, 2), RejectReason)  # unstamped
 
 
+def test_realtime_stamps_newer_than_the_latest_state_are_future():
+    # One command stamped ahead of every state must not lock the joint's controller out.
+    commands = table()
+    assert commands.submit(['index_pip'], [1.0], 10**18, 0, latest_stamp_ns=5 * MS) is \
+        RejectReason.FUTURE_STAMP
+    assert not isinstance(commands.submit(['index_pip'], [1.0], 5 * MS, 1,
+                                          latest_stamp_ns=5 * MS), RejectReason)
+    assert commands.stamp_ns[JOINT_NAMES.index('index_pip')] == 5 * MS
+
+
 def test_lockstep_stamps_must_answer_the_latest_state():
     commands = table()
     assert commands.submit(['index_pip'], [1.0], 4 * MS, 0, expected_stamp_ns=5 * MS) is \
