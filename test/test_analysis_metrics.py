@@ -79,6 +79,22 @@ def test_first_order_step_settling_and_no_overshoot() -> None:
     assert step.final_error_deg == pytest.approx(0.0, abs=1e-9)
 
 
+def test_a_single_reference_is_a_step_from_the_angle_held_at_the_start() -> None:
+    dt, lag, start, target = 1e-3, 0.05, np.deg2rad(-5.0), np.deg2rad(20.0)
+    t = np.arange(0, 2.0, dt)
+    theta = np.where(t >= 0.5, target + (start - target) * np.exp(-(t - 0.5) / lag), start)
+    one_reference = (np.array([0.5]), np.array([target]))
+    assert step_metrics(t, theta, *one_reference) == ()  # nothing to step from
+    (step,) = step_metrics(t, theta, *one_reference, initial_rad=float(theta[0]))
+    assert (step.t_s, step.from_deg, step.to_deg) == pytest.approx((0.5, -5.0, 20.0))
+    # the same response as with an explicit first reference at the start angle
+    (explicit,) = step_metrics(t, theta, np.array([0.0, 0.5]), np.array([start, target]))
+    assert step == explicit
+    # a reference at the first sample already sets the target: nothing is prepended
+    assert step_metrics(t, theta, np.array([0.0]), np.array([target]),
+                        initial_rad=float(theta[0])) == ()
+
+
 def test_underdamped_step_overshoot() -> None:
     dt, zeta, omega, target = 1e-4, 0.3, 40.0, np.deg2rad(10.0)
     t = np.arange(0, 1.5, dt)

@@ -66,6 +66,24 @@ def run_cli(tmp_path: Path, *arguments: str) -> tuple[dict, str]:
     return json.loads(done.stdout.strip().splitlines()[-1]), done.stdout
 
 
+def analyze(bag: Path) -> dict:
+    """``dlr-hand analyze BAG --json`` as a user runs it; the experiment joint's entry."""
+    command = [sys.executable, '-m', 'dlr_hand_control.cli', 'analyze', str(bag), '--json',
+               '--joints', 'index_pip']
+    done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=120,
+                          check=False)
+    assert done.returncode == 0, done.stdout + done.stderr
+    report = json.loads(done.stdout.strip().splitlines()[-1])
+    assert report['problems'] == [], report['problems']
+    return report['joints']['index_pip']
+
+
+#: Times from the bag against the experiment's [s]: the bag starts with hand_sim's first state,
+#: one period (1 ms) before the experiment's first cycle (the reset state), and a switch is
+#: dated by the controller state that reports it: two periods cover both.
+TIME_TOLERANCE_S = 0.002
+
+
 def test_fig7b_over_ros_matches_offline_is_deterministic_and_recorded(domain: int,
                                                                       tmp_path: Path):
     """CLI run with --bag (bag_recorder), an in-process run, and the offline run."""
@@ -112,6 +130,21 @@ def test_fig7b_over_ros_matches_offline_is_deterministic_and_recorded(domain: in
         assert counts.get(topic, 0) >= cycles, (topic, counts)
     assert counts.get('/hand/reference', 0) == 1
 
+    # `dlr-hand analyze` on the recorded bag finds the experiment's own step metrics. The same
+    # samples enter both; the analysis finds the step from the reference messages alone, so
+    # the amounts agree to rounding (1e-6°) and the times to TIME_TOLERANCE_S.
+    joint = analyze(bag)
+    metrics = payload['metrics']
+    assert len(joint['steps']) == 1, joint['steps']
+    step = joint['steps'][0]
+    # From the joint's first angle (the hand starts at rest at 0°, noise-free sensors).
+    assert (step['from_deg'], step['to_deg']) == pytest.approx((0.0, 20.0), abs=1e-6)
+    assert step['final_error_deg'] == pytest.approx(metrics['final_error_deg'], abs=1e-6)
+    assert step['overshoot_deg'] == pytest.approx(metrics['overshoot_deg'], abs=1e-6)
+    assert step['settling_after_end_s'] == pytest.approx(
+        metrics['settle_after_reference_end_s'], abs=TIME_TOLERANCE_S)
+    assert joint['mode_switch_count'] == metrics['mode_switches'] == 0
+
 
 @pytest.mark.parametrize('name', ['fig7a', 'fig7c', 'fig7d'])
 def test_experiment_over_ros_meets_the_targets(name: str, domain: int, tmp_path: Path):
@@ -120,10 +153,27 @@ def test_experiment_over_ros_meets_the_targets(name: str, domain: int, tmp_path:
     Equality with the offline trajectory is shown for fig7b above (and was measured 0 rad for
     these three, see docs/interfaces.md); not repeated here to keep the suite short.
     """
-    result, _, outcome = execute(options(name, tmp_path))
+    bag = tmp_path / f'{name}-bag' if name == 'fig7d' else None
+    result, _, outcome = execute(options(name, tmp_path, bag=bag))
     print(f'{name} over ROS (lockstep) in {outcome.wall_s:.1f} s: passed {result.passed}')
     for target in result.targets:
         print(f'  {target.describe()}')
     assert result.passed, [t.describe() for t in result.targets if not t.passed]
-    assert outcome.exit_codes == {'joint_controller': 0, 'hand_sim': 0}
+    recorder = {'bag_recorder': 0} if bag is not None else {}
+    assert outcome.exit_codes == {'joint_controller': 0, 'hand_sim': 0, **recorder}
     assert set(outcome.loop['topics']['missing'].values()) == {0}
+    if bag is not None:
+        # fig7d recorded through bag_recorder: `dlr-hand analyze` dates the same two mode
+        # switches the experiment measured.
+        joint = analyze(bag)
+        metrics = result.metrics
+        switches = joint['mode_switches']
+        assert [switch['to'] for switch in switches] == ['contact', 'free'], switches
+        assert metrics['switches_to_contact'] == metrics['switches_to_free'] == 1
+        assert switches[0]['t_s'] == pytest.approx(metrics['switch_to_contact_s'],
+                                                   abs=TIME_TOLERANCE_S)
+        assert switches[1]['t_s'] == pytest.approx(metrics['switch_to_free_s'],
+                                                   abs=TIME_TOLERANCE_S)
+        assert joint['contact_time_s'] == pytest.approx(
+            metrics['switch_to_free_s'] - metrics['switch_to_contact_s'],
+            abs=TIME_TOLERANCE_S)

@@ -151,6 +151,7 @@ def step_metrics(
     final_window_s: float = 0.2,
     interruptions_s: np.ndarray | None = None,
     ref_duration_s: np.ndarray | None = None,
+    initial_rad: float | None = None,
 ) -> tuple[StepMetrics, ...]:
     """Steps of a reference target track and the joint's response to each (see module doc).
 
@@ -165,11 +166,20 @@ def step_metrics(
             response is judged in free motion only).
         ref_duration_s: Per reference sample its ``time_from_start`` [s] (for the settling
             time after the reference trajectory ends).
+        initial_rad: The target held before the first reference sample, from the first joint
+            sample on (a controller holds the angle it starts at); None: the first reference
+            sample only sets the target. Without it a run whose one reference is the step
+            (``dlr-hand experiment fig7b`` over ROS) would have no step.
     """
     finite = np.isfinite(ref_rad)
     durations = (np.zeros(ref_rad.shape) if ref_duration_s is None
                  else np.asarray(ref_duration_s, dtype=np.float64))[finite]
     ref_t_s, ref_rad = ref_t_s[finite], ref_rad[finite]
+    if (initial_rad is not None and np.isfinite(initial_rad) and t_s.size and ref_t_s.size
+            and ref_t_s[0] > t_s[0]):
+        ref_t_s = np.concatenate(([t_s[0]], ref_t_s))
+        ref_rad = np.concatenate(([initial_rad], ref_rad))
+        durations = np.concatenate(([0.0], durations))
     if ref_rad.size < 2 or not t_s.size:
         return ()
     changes = np.flatnonzero(np.abs(np.diff(ref_rad)) > 1e-6) + 1

@@ -223,7 +223,8 @@ def analyze_joint(data: HandData, joint: str, options: AnalysisOptions) -> Joint
                              step_hold_s=options.step_hold_s,
                              settle_band_deg=options.settle_band_deg,
                              interruptions_s=contact_starts,
-                             ref_duration_s=ref.time_from_start_ns / 1e9)
+                             ref_duration_s=ref.time_from_start_ns / 1e9,
+                             initial_rad=_first_finite(theta))
     elif js is not None:
         notes.append('no /hand/reference for this joint: steps not evaluated')
 
@@ -308,3 +309,9 @@ def analyze(data: HandData, options: AnalysisOptions | None = None) -> AnalysisR
         problems=data.problems,
         options=options,
     )
+
+
+def _first_finite(values: np.ndarray) -> float | None:
+    """The first finite entry (the joint angle a controller starts holding), or None."""
+    finite = np.flatnonzero(np.isfinite(values))
+    return float(values[finite[0]]) if finite.size else None
