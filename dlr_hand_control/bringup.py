@@ -37,6 +37,8 @@ if TYPE_CHECKING:
 PACKAGE = 'dlr_hand_control'
 DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'bringup.yaml'
 SIM_MODES = ('realtime', 'lockstep')
+#: After the other nodes stopped, the recorder gets this long for messages still in flight [s].
+_RECORDER_GRACE_S = 0.3
 
 
 @dataclass(frozen=True)
@@ -388,24 +390,34 @@ class Supervisor:
 
     def _stop_all(self) -> None:
         alive = [running for running in self._running if running.process.poll() is None]
-        for running in alive:
-            running.process.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + self.config.stop_timeout_s
-        for running in alive:
-            remaining = max(deadline - time.monotonic(), 0.1)
-            try:
-                running.process.wait(timeout=remaining)
-            except subprocess.TimeoutExpired:
-                self.say(f'{running.spec.name} did not stop within '
-                         f'{self.config.stop_timeout_s:g} s; killing it')
-                running.process.kill()
-                running.process.wait()
+        # Recorders stop last: the messages the other nodes publish while they stop (the last
+        # steps in flight, final diagnostics) still reach the bag.
+        recorders = [r for r in alive if Path(r.spec.executable).name == 'bag_recorder']
+        producers = [r for r in alive if r not in recorders]
+        for group in (producers, recorders):
+            if group is recorders and producers and recorders:
+                time.sleep(_RECORDER_GRACE_S)
+            deadline = time.monotonic() + self.config.stop_timeout_s
+            for running in group:
+                running.process.send_signal(signal.SIGINT)
+            for running in group:
+                self._wait_or_kill(running, deadline)
         for running in self._running:
             running.reader.join(2.0)
         clean = all(running.process.returncode in (0, -signal.SIGINT)
                     for running in alive)
         if alive:
             self.say('all nodes stopped' + ('' if clean else ' (some not cleanly)'))
+
+    def _wait_or_kill(self, running: _Running, deadline: float) -> None:
+        remaining = max(deadline - time.monotonic(), 0.1)
+        try:
+            running.process.wait(timeout=remaining)
+        except subprocess.TimeoutExpired:
+            self.say(f'{running.spec.name} did not stop within '
+                     f'{self.config.stop_timeout_s:g} s; killing it')
+            running.process.kill()
+            running.process.wait()
 
 
 def run_bringup(config_path: str | Path | None = None, *, domain_id: int | None = None,

@@ -150,6 +150,41 @@ def test_missing_executable_is_reported_before_anything_starts(tmp_path):
         supervisor.run()
 
 
+STOP_LOGGER = """#!{python}
+import signal, sys, time
+signal.signal(signal.SIGINT, lambda *_: (open({log!r}, 'a').write(
+    f'{{sys.argv[0].rsplit("/", 1)[-1]}} {{time.monotonic()}}\\n'), sys.exit(0)))
+print('ready', flush=True)
+while True:
+    time.sleep(0.01)
+"""
+
+
+def test_the_recorder_stops_after_every_other_node(tmp_path):
+    """Messages published while nodes stop still reach the bag (the demo lost its tail)."""
+    log = tmp_path / 'stops.log'
+    nodes = []
+    for name in ('hand_sim', 'bag_recorder', 'joint_controller'):
+        script = tmp_path / name
+        script.write_text(STOP_LOGGER.format(python=sys.executable, log=str(log)))
+        script.chmod(0o755)
+        nodes.append({'name': name, 'executable': str(script)})
+    path = tmp_path / 'bringup.yaml'
+    path.write_text(yaml.safe_dump({'stop_timeout_s': 5.0, 'nodes': nodes}))
+    output = io.StringIO()
+    supervisor = Supervisor(load_bringup_config(path), output=output)
+    import threading
+
+    threading.Timer(1.5, supervisor.request_stop).start()
+    supervisor.run()
+    stops = dict(line.split() for line in log.read_text().splitlines())
+    assert set(stops) == {'hand_sim', 'bag_recorder', 'joint_controller'}, output.getvalue()
+    last_other = max(float(stops['hand_sim']), float(stops['joint_controller']))
+    # SIGINT reaches the recorder only after the others exited plus the grace (0.3 s; 0.25 s
+    # leaves room for the timer resolution of a loaded machine).
+    assert float(stops['bag_recorder']) - last_other >= 0.25, stops
+
+
 def test_node_command_order():
     config = load_bringup_config(CONFIG)
     spec = config.nodes[1]
