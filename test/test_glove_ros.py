@@ -129,8 +129,9 @@ class Recorder:
         self.diagnostics: list[dict[str, Any]] = []
         node.create_subscription(JointState, '/glove/joint_states',
                                  lambda m: self.glove.append((time.monotonic(), m)), DEEP)
-        node.create_subscription(JointTrajectory, '/hand/reference',
-                                 lambda m: self.refs.append((time.monotonic(), m)), DEEP)
+        self.ref_subscription = node.create_subscription(
+            JointTrajectory, '/hand/reference', lambda m: self.refs.append((time.monotonic(), m)),
+            DEEP)
         node.create_subscription(String, '/glove/phase', lambda m: self.phases.append(m.data),
                                  LATCHED_QOS)
         node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, DEEP)
@@ -282,9 +283,18 @@ def test_bridge_follows_the_glove_holds_when_it_stops_and_resumes_without_a_jump
           f"{final['latency_stamp_p99_us']}")
 
 
+def _wait_for_references(ros: Harness, record: Recorder, publishers: int = 1) -> None:
+    """Until this node's /hand/reference reader has matched ``publishers`` bridges: what a
+    bridge publishes before the match never arrives here."""
+    ros.wait_for(f'{publishers} /hand/reference publisher(s) matched',
+                 lambda: record.ref_subscription.get_publisher_count() == publishers)
+
+
 def test_bad_frames_are_never_forwarded_and_are_counted(ros):
     record = Recorder(ros)
-    ros.start('bridge', *_bridge_args())
+    # A long glove timeout: a loaded machine stalling this test for 0.2 s would put the bridge
+    # on hold, after which a stale stamp is accepted again (by design) and the count is off.
+    ros.start('bridge', *_bridge_args('-p', 'glove_timeout_s:=5.0'))
     _wait_for_bridge(ros)
     glove = ros.node.create_publisher(JointState, '/glove/joint_states', DEEP)
     ros.wait_for('the bridge to subscribe', lambda: glove.get_subscription_count() >= 1)
@@ -365,6 +375,7 @@ def test_csv_replay_reproduces_the_live_references(ros):
     # the loaded machine must not turn into a hold in one run and not in the other.
     # The publisher starts once bridge, recorder and this node listen.
     ros.start('bridge', *_bridge_args('-p', 'glove_timeout_s:=5.0'))
+    _wait_for_references(ros, record)
     ros.start('recorder', 'dlr_hand_control.cli_glove', 'glove-record-csv', '--out',
               str(csv_path), '--frames', str(frames))
     ros.start('publisher', *_publisher_args('-p', 'motion:=tapping', '-p', 'seed:=4',
@@ -375,11 +386,13 @@ def test_csv_replay_reproduces_the_live_references(ros):
     ros.spin(0.3)
     ros.stop('publisher')
     ros.stop('bridge')
+    _wait_for_references(ros, record, publishers=0)
     live = record.refs[:frames]
     assert f'wrote {frames} frames' in ros.log('recorder')
 
     replay_from_ns = time.time_ns()  # the first bridge's last messages may still trickle in
     ros.start('bridge2', *_bridge_args('-p', 'glove_timeout_s:=5.0'))
+    _wait_for_references(ros, record)
     replay = ros.start('replay', *_publisher_args(
         '-p', f'csv_file:={csv_path}', '-p', 'loop:=false', '-p', 'exit_when_done:=true',
         '-p', 'wait_for_subscribers:=2'))
