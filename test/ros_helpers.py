@@ -11,9 +11,8 @@ Use from a test module::
         states = ros_harness.collect('/hand/joint_states', JointState)
         ros_harness.wait_for('a state', lambda: states.messages)
 
-Every harness leases its own ``ROS_DOMAIN_ID`` (random in 30..200, skipping 150..189 which
-test_glove_ros.py counts through; a lock file under ``/tmp/dlr_hand_ros_domains`` keeps
-concurrent test runs of other engineers out of it) and sets
+Every harness leases its own ``ROS_DOMAIN_ID`` (random in 30..200; a lock file under
+``/tmp/dlr_hand_ros_domains`` keeps concurrent test runs of other engineers out of it) and sets
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` for itself and every process it starts. Processes
 are stopped (SIGINT, then SIGKILL) in the finaliser; their output is kept in ``tmp_path`` and
 shown when a wait fails.
@@ -58,7 +57,7 @@ EXECUTABLE_MODULES = {
 }
 DEEP_QOS = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
 _LOCK_DIR = Path('/tmp/dlr_hand_ros_domains')
-_DOMAINS = [domain for domain in range(30, 201) if not 150 <= domain < 190]
+_DOMAINS = list(range(30, 201))
 
 
 class DomainLease:
@@ -163,10 +162,19 @@ class RosHarness:
         """Start a node executable (console script, or ``python -m`` its module)."""
         return self.start(name, [*command_for(executable), *args], **kwargs)
 
+    def start_module(self, name: str, module: str, *args: str,
+                     **kwargs: Any) -> subprocess.Popen[bytes]:
+        """Start ``python -m module args...`` (a CLI command that is no node executable)."""
+        return self.start(name, [sys.executable, '-m', module, *args], **kwargs)
+
     def stop(self, name: str, *, timeout_s: float = 10.0) -> int:
-        """SIGINT the process (SIGKILL after ``timeout_s``); its exit code."""
+        """SIGINT the process (SIGKILL after ``timeout_s``); its exit code.
+
+        A process a test stopped with SIGSTOP is continued first, so that it can handle SIGINT.
+        """
         process = self.processes[name]
         if process.poll() is None:
+            process.send_signal(signal.SIGCONT)
             process.send_signal(signal.SIGINT)
             try:
                 process.wait(timeout=timeout_s)

@@ -8,25 +8,19 @@ with them; here the bridge's output itself is checked.
 
 from __future__ import annotations
 
-import itertools
 import math
-import os
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pytest
-import rclpy
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
+from ros_helpers import RosHarness
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from test_glove_helpers import ROOT, cyberglove, cyberglove_mapping, default_limits
@@ -39,89 +33,24 @@ from dlr_hand_control.ros_common import LATCHED_QOS, stamp_to_ns
 from dlr_hand_sim.plant.joints import JOINT_NAMES
 
 if TYPE_CHECKING:
-    from collections.abc import Callable
+    pass
 
 pytestmark = pytest.mark.ros
 
 PERIOD_S = 0.01
-_DOMAINS = itertools.count(150 + os.getpid() % 40)
 DEEP = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
 
-class Harness:
-    """Processes started for one test, and an in-process rclpy node that talks to them."""
-
-    def __init__(self, tmp_path: Path, domain: int) -> None:
-        self.tmp_path = tmp_path
-        self.domain = domain
-        self.env = {**os.environ, 'ROS_DOMAIN_ID': str(domain),
-                    'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST', 'PYTHONUNBUFFERED': '1'}
-        self.processes: dict[str, subprocess.Popen[bytes]] = {}
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node('glove_test', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    def start(self, name: str, module: str, *args: str) -> subprocess.Popen[bytes]:
-        log = (self.tmp_path / f'{name}.log').open('wb')
-        process = subprocess.Popen([sys.executable, '-m', module, *args], env=self.env,
-                                   cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
-        self.processes[name] = process
-        return process
-
-    def stop(self, name: str) -> None:
-        process = self.processes[name]
-        if process.poll() is None:
-            process.send_signal(signal.SIGCONT)
-            process.send_signal(signal.SIGINT)
-            try:
-                process.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
-
-    def log(self, name: str) -> str:
-        return (self.tmp_path / f'{name}.log').read_text(errors='replace')
-
-    def spin(self, seconds: float, until: Callable[[], bool] | None = None) -> bool:
-        """Spin for ``seconds``, or until ``until()`` holds (returns whether it did)."""
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.01)
-            if until is not None and until():
-                return True
-        return until is None
-
-    def wait_for(self, what: str, condition: Callable[[], bool], seconds: float = 15.0) -> None:
-        if not self.spin(seconds, condition):
-            logs = '\n'.join(f'--- {name}\n{self.log(name)}' for name in self.processes)
-            pytest.fail(f'timed out waiting for {what}\n{logs}')
-
-    def close(self) -> None:
-        for name in self.processes:
-            self.stop(name)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-
-
 @pytest.fixture
-def ros(request: pytest.FixtureRequest, tmp_path: Path,
-        monkeypatch: pytest.MonkeyPatch) -> Harness:
-    domain = next(_DOMAINS)
-    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    harness = Harness(tmp_path, domain)
-    request.addfinalizer(harness.close)
-    return harness
+def ros(ros_harness: RosHarness) -> RosHarness:
+    """The shared harness (leased ROS_DOMAIN_ID, LOCALHOST discovery, processes stopped)."""
+    return ros_harness
 
 
 class Recorder:
     """Keeps every message of a few topics, with its receipt time."""
 
-    def __init__(self, harness: Harness) -> None:
+    def __init__(self, harness: RosHarness) -> None:
         node = harness.node
         self.glove: list[tuple[float, JointState]] = []
         self.refs: list[tuple[float, JointTrajectory]] = []
@@ -160,7 +89,7 @@ def _publisher_args(*extra: str) -> list[str]:
             'config/glove_publisher.yaml', *extra]
 
 
-def _wait_for_bridge(ros: Harness) -> None:
+def _wait_for_bridge(ros: RosHarness) -> None:
     ros.wait_for('glove_bridge', lambda: (
         ros.node.count_publishers('/hand/reference') >= 1
         and ros.node.count_subscribers('/glove/joint_states') >= 1))
@@ -202,8 +131,8 @@ def _replay_offline(core: GloveBridgeCore, glove: list[tuple[float, JointState]]
 
 def test_bridge_follows_the_glove_holds_when_it_stops_and_resumes_without_a_jump(ros):
     record = Recorder(ros)
-    ros.start('bridge', *_bridge_args())
-    publisher = ros.start('publisher', *_publisher_args(
+    ros.start_module('bridge', *_bridge_args())
+    publisher = ros.start_module('publisher', *_publisher_args(
         '-p', 'motion:=power_grasp', '-p', 'seed:=1', '-p', 'wait_for_subscribers:=2'))
     index_pip = cyberglove().index('index_pip')
     ros.wait_for('the hand to start closing', lambda: bool(record.glove) and (
@@ -283,7 +212,7 @@ def test_bridge_follows_the_glove_holds_when_it_stops_and_resumes_without_a_jump
           f"{final['latency_stamp_p99_us']}")
 
 
-def _wait_for_references(ros: Harness, record: Recorder, publishers: int = 1) -> None:
+def _wait_for_references(ros: RosHarness, record: Recorder, publishers: int = 1) -> None:
     """Until this node's /hand/reference reader has matched ``publishers`` bridges: what a
     bridge publishes before the match never arrives here."""
     ros.wait_for(f'{publishers} /hand/reference publisher(s) matched',
@@ -294,7 +223,7 @@ def test_bad_frames_are_never_forwarded_and_are_counted(ros):
     record = Recorder(ros)
     # A long glove timeout: a loaded machine stalling this test for 0.2 s would put the bridge
     # on hold, after which a stale stamp is accepted again (by design) and the count is off.
-    ros.start('bridge', *_bridge_args('-p', 'glove_timeout_s:=5.0'))
+    ros.start_module('bridge', *_bridge_args('-p', 'glove_timeout_s:=5.0'))
     _wait_for_bridge(ros)
     glove = ros.node.create_publisher(JointState, '/glove/joint_states', DEEP)
     ros.wait_for('the bridge to subscribe', lambda: glove.get_subscription_count() >= 1)
@@ -374,11 +303,11 @@ def test_csv_replay_reproduces_the_live_references(ros):
     # a long timeout: this test is about identical input giving identical output; a stall of
     # the loaded machine must not turn into a hold in one run and not in the other.
     # The publisher starts once bridge, recorder and this node listen.
-    ros.start('bridge', *_bridge_args('-p', 'glove_timeout_s:=5.0'))
+    ros.start_module('bridge', *_bridge_args('-p', 'glove_timeout_s:=5.0'))
     _wait_for_references(ros, record)
-    ros.start('recorder', 'dlr_hand_control.cli_glove', 'glove-record-csv', '--out',
+    ros.start_module('recorder', 'dlr_hand_control.cli_glove', 'glove-record-csv', '--out',
               str(csv_path), '--frames', str(frames))
-    ros.start('publisher', *_publisher_args('-p', 'motion:=tapping', '-p', 'seed:=4',
+    ros.start_module('publisher', *_publisher_args('-p', 'motion:=tapping', '-p', 'seed:=4',
                                             '-p', 'wait_for_subscribers:=3'))
     ros.wait_for('the recording', lambda: ros.processes['recorder'].poll() is not None,
                  seconds=30.0)
@@ -391,9 +320,9 @@ def test_csv_replay_reproduces_the_live_references(ros):
     assert f'wrote {frames} frames' in ros.log('recorder')
 
     replay_from_ns = time.time_ns()  # the first bridge's last messages may still trickle in
-    ros.start('bridge2', *_bridge_args('-p', 'glove_timeout_s:=5.0'))
+    ros.start_module('bridge2', *_bridge_args('-p', 'glove_timeout_s:=5.0'))
     _wait_for_references(ros, record)
-    replay = ros.start('replay', *_publisher_args(
+    replay = ros.start_module('replay', *_publisher_args(
         '-p', f'csv_file:={csv_path}', '-p', 'loop:=false', '-p', 'exit_when_done:=true',
         '-p', 'wait_for_subscribers:=2'))
     ros.wait_for('the replay to finish', lambda: replay.poll() is not None, seconds=30.0)
@@ -423,8 +352,8 @@ def test_calibrate_glove_end_to_end_and_the_bridge_loads_it(ros):
     gain, offset = 1.1, 0.05  # the simulated glove reports raw = 1.1 angle + 0.05
     distortion = ['-p', f'distortion_gain:=[{gain}]', '-p', f'distortion_offset_rad:=[{offset}]']
     # time_scale 0.5: the simulated user gets into each pose in 0.6 s (no hand in the loop)
-    ros.start('publisher', *_publisher_args('-p', 'motion:=calibration', '-p', 'time_scale:=0.5',
-                                            *distortion))
+    ros.start_module('publisher', *_publisher_args('-p', 'motion:=calibration',
+                                                   '-p', 'time_scale:=0.5', *distortion))
     out = ros.tmp_path / 'calibration.yaml'
     result = subprocess.run(
         [sys.executable, '-m', 'dlr_hand_control.cli_glove', 'calibrate-glove', '--yes',
@@ -447,14 +376,14 @@ def test_calibrate_glove_end_to_end_and_the_bridge_loads_it(ros):
     # The bridge loads the file and undoes the distortion: a distorted open hand maps to the
     # hand's zero again (noise 0.002 rad through gain <= 1 and the 10 Hz filter: < 0.5 deg).
     record = Recorder(ros)
-    ros.start('bridge', *_bridge_args('-p', f'calibration_file:={out}'))
-    ros.start('publisher2', *_publisher_args('-p', 'motion:=open', *distortion))
+    ros.start_module('bridge', *_bridge_args('-p', f'calibration_file:={out}'))
+    ros.start_module('publisher2', *_publisher_args('-p', 'motion:=open', *distortion))
     ros.wait_for('references', lambda: len(record.refs) > 50)
     assert f'calibration: {out}' in ros.log('bridge')
     np.testing.assert_allclose(_positions(record.refs[-20:]), 0.0, atol=math.radians(0.5))
 
 
-def _run_nodes(ros: Harness, *commands: list[str]) -> list[tuple[int, str, str]]:
+def _run_nodes(ros: RosHarness, *commands: list[str]) -> list[tuple[int, str, str]]:
     """Run node commands side by side (start-up dominates); (exit code, stdout, stderr)."""
     processes = [subprocess.Popen([sys.executable, '-m', *args], env=ros.env, cwd=ROOT,
                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
