@@ -66,7 +66,7 @@ def run(*, smoke: bool, repeats: int, log: Callable[[str], None]) -> dict[str, A
     """Case 5 (see the module docstring)."""
     if not _bag_ready(smoke):
         with tempfile.TemporaryDirectory(prefix='bench-analysis-') as tmp:
-            record(3.0 if smoke else 60.0, Path(tmp), BAG_DIR, log)
+            record(3.0 if smoke else 60.0, Path(tmp), BAG_DIR, log, smoke=smoke)
         (BAG_DIR.parent / 'all-topics.json').write_text(json.dumps({'smoke': smoke}))
     repeats = max(1, min(repeats, 1) if smoke else repeats)
     analyze_rates, reader_rates = [], []

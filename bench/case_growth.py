@@ -31,15 +31,17 @@ def run(*, smoke: bool, repeats: int, log: Callable[[str], None]) -> dict[str, A
     window_s = total_s / repeats
     metrics: dict[str, float] = {}
     with tempfile.TemporaryDirectory(prefix='bench-growth-') as tmp:
-        for hands in HANDS:
+        for hands in HANDS[:2] if smoke else HANDS:  # smoke: the same code, two sizes
             spec = LoopSpec(controllers='one', hands=hands)
             log(f'{12 * hands} joints: {spec.label}, {repeats} × {window_s:g} s')
             values = loop_windows(spec, Path(tmp) / f'j{12 * hands}', window_s=window_s,
-                                  repeats=repeats, log=log)
+                                  repeats=repeats, log=log, smoke=smoke)
             metrics.update({f'j{12 * hands}.{name}': value for name, value in values.items()})
     ratios = {}
     for hands in HANDS[1:]:
         joints = 12 * hands
+        if f'j{joints}.cpu_hand_sim' not in metrics:
+            continue
         for name in ('cpu_hand_sim', 'cpu_joint_controller', 'latency_p50_us'):
             ratios[f'j{joints}_over_j12.{name}'] = ratio(metrics[f'j{joints}.{name}'],
                                                          metrics[f'j12.{name}'])

@@ -42,10 +42,11 @@ def run(*, smoke: bool, repeats: int, log: Callable[[str], None]) -> dict[str, A
             'cpu_us_per_round_trip_ping': 1e6 * cores['ping'] / rate,
             'cpu_us_per_round_trip_pong': 1e6 * cores['pong'] / rate,
         }
-        spec = LoopSpec(controllers='one', priority=0, recorder=False, lockstep=True)
+        spec = LoopSpec(controllers='one', priority=0, controller_priority=0, recorder=False,
+                    lockstep=True)
         log(f'lockstep: {spec.label}, {repeats} × {window_s:g} s')
         metrics = loop_windows(spec, work / 'lockstep', window_s=window_s, repeats=repeats,
-                               log=log)
+                               log=log, smoke=smoke)
     steps = metrics['step_rate_hz']
     ratios = {'steps_over_round_trips': ratio(steps, rate)}
     return {

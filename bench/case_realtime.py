@@ -1,9 +1,12 @@
 """Case 1: the realtime closed loop at 1 kHz beside a bare rclpy ping-pong.
 
-Runs: hand_sim + one joint_controller for all 12 joints + bag_recorder, then the same with one
-controller per finger, both with hand_sim and the controllers under SCHED_FIFO 10 (what held
-1 kHz before, docs/interfaces.md); then the single controller under normal scheduling. Each run
-is measured in ``repeats`` consecutive windows (30 s in all) and the medians are reported.
+Runs: hand_sim + one joint_controller for all 12 joints + bag_recorder, hand_sim and the
+controller under SCHED_FIFO 10 (what held 1 kHz before, docs/interfaces.md); then one
+controller per finger with SCHED_FIFO on hand_sim only (config/bringup.yaml's scheduling: four
+SCHED_FIFO controllers need nearly two cores and starve the recorder); then the single
+controller under normal scheduling. Each run is measured in ``repeats`` consecutive windows
+(30 s in all; 15 s for the normal-scheduling run) and the medians are reported. The smoke run
+does the first configuration only.
 Baseline: :mod:`bench.pingpong` in timer mode at 1 kHz, same messages, same scheduling.
 
 Latency is measured inside hand_sim (its ``command_latency_histogram``): receipt of a command
@@ -18,7 +21,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from bench.common import FIFO_PRIORITY, PERIOD_NS, Histogram, median, ratio, target
-from bench.loop import Loop, LoopSpec
+from bench.loop import SETTLE_S, Loop, LoopSpec
 from bench.pingpong import run_pingpong
 
 if TYPE_CHECKING:
@@ -55,18 +58,22 @@ def baseline_windows(work_dir: Path, *, priority: int, window_s: float, repeats:
 
 
 def loop_windows(spec: LoopSpec, work_dir: Path, *, window_s: float, repeats: int,
-                 log: Callable[[str], None]) -> dict[str, float]:
+                 log: Callable[[str], None], smoke: bool = False) -> dict[str, float]:
     """Medians over ``repeats`` windows of one run of the loop ``spec``."""
-    loop = Loop(spec, work_dir, work_dir / 'bag' if spec.recorder else None)
+    loop = Loop(spec, work_dir, work_dir / 'bag' if spec.recorder else None,
+                settle_s=0.5 if smoke else SETTLE_S)
     windows = []
     try:
         for index in range(repeats):
             window = loop.measure(window_s)
             windows.append(window)
-            log(f'  window {index + 1}/{repeats}: {window["control_rate_hz"]:.1f} Hz, late '
-                f'{100 * window.get("late_fraction", 0.0):.2f} %, p99 '
-                f'{window.get("latency_p99_us", float("nan")):.0f} µs, '
-                f'{window["cores_total"]:.2f} cores')
+            if spec.lockstep:
+                detail = f'{window["step_rate_hz"]:.0f} steps/s'
+            else:
+                detail = (f'{window["control_rate_hz"]:.1f} Hz, late '
+                          f'{100 * window["late_fraction"]:.2f} %, p99 '
+                          f'{window["latency_p99_us"]:.0f} µs')
+            log(f'  window {index + 1}/{repeats}: {detail}, {window["cores_total"]:.2f} cores')
     finally:
         codes = loop.close()
     bad = {name: code for name, code in codes.items() if code != 0}
@@ -98,9 +105,10 @@ def run(*, smoke: bool, repeats: int, log: Callable[[str], None]) -> dict[str, A
     total_s = 4.0 if smoke else 30.0
     repeats = max(1, min(repeats, 2) if smoke else repeats)
     window_s = total_s / repeats
-    runs = [('one', LoopSpec(controllers='one')), ('finger', LoopSpec(controllers='finger'))]
-    if not smoke:
-        runs.append(('one_normal', LoopSpec(controllers='one', priority=0)))
+    runs = [('one', LoopSpec(controllers='one'))]
+    if not smoke:  # the smoke run exercises the same code with one configuration
+        runs += [('finger', LoopSpec(controllers='finger', controller_priority=0)),
+                 ('one_normal', LoopSpec(controllers='one', priority=0, controller_priority=0))]
     metrics: dict[str, float] = {}
     baseline: dict[str, float] = {}
     ratios: dict[str, float] = {}
@@ -120,7 +128,7 @@ def run(*, smoke: bool, repeats: int, log: Callable[[str], None]) -> dict[str, A
             run_window_s = window_s / 2 if key == 'one_normal' else window_s
             log(f'{key}: {spec.label}, {repeats} × {run_window_s:g} s')
             values = loop_windows(spec, work / key, window_s=run_window_s, repeats=repeats,
-                                  log=log)
+                                  log=log, smoke=smoke)
             metrics.update({f'{key}.{name}': value for name, value in values.items()})
             base = 'pingpong' if spec.priority == FIFO_PRIORITY else 'pingpong_normal'
             ratios[f'{key}.latency_p99_over_baseline'] = ratio(
@@ -143,9 +151,12 @@ def run(*, smoke: bool, repeats: int, log: Callable[[str], None]) -> dict[str, A
         'case': 'realtime', 'title': TITLE, 'metrics': metrics, 'baseline': baseline,
         'ratios': ratios, 'targets': targets,
         'notes': [
-            f'{repeats} window(s) of {window_s:g} s per run after a {2:g} s settle; medians',
-            'one = one joint_controller for 12 joints; finger = one per finger; SCHED_FIFO '
-            f'{FIFO_PRIORITY} on hand_sim and controllers unless "normal"',
+            f'{repeats} window(s) of {window_s:g} s per run after a {SETTLE_S:g} s settle; '
+            'medians',
+            f'one = one joint_controller for 12 joints, hand_sim and it under SCHED_FIFO '
+            f'{FIFO_PRIORITY}; finger = one per finger, SCHED_FIFO on hand_sim only (as '
+            'config/bringup.yaml; four SCHED_FIFO controllers starved the recorder); '
+            'one_normal = normal scheduling for all',
             "latency = receipt in hand_sim minus the answered state's stamp (10 µs bins, "
             'upper edges); late = no answer within one period, per controller and state',
         ],

@@ -65,6 +65,7 @@ class Observer:
         self.counts: Counter[tuple[str, int]] = Counter()
         self.per_topic: Counter[str] = Counter()
         self.topics: dict[str, str] = {}
+        self.samples: dict[tuple[str, int], bytes] = {}
         self.recording = False
 
     def subscribe(self, topics: dict[str, str]) -> None:
@@ -79,9 +80,12 @@ class Observer:
     def _callback(self, topic: str) -> Callable[[bytes], None]:
         def on_message(data: bytes) -> None:
             if self.recording:
+                key = (topic, hash(data))
                 with self._lock:
-                    self.counts[(topic, hash(data))] += 1
+                    self.counts[key] += 1
                     self.per_topic[topic] += 1
+                    if topic == '/diagnostics':  # kept to name a lost one (2 Hz per node)
+                        self.samples[key] = data
         return on_message
 
 
@@ -134,12 +138,18 @@ def rosbags_write_rate(rows: list[tuple[str, str, int, bytes]], out: Path) -> fl
     return len(rows) / (time.perf_counter() - started)
 
 
-def record(duration_s: float, work: Path, bag_dir: Path, log: Callable[[str], None],
-           ) -> dict[str, Any]:
-    """Run the suite with the recorder for ``duration_s``; counts, CPU and the bag summary."""
+def record(duration_s: float, work: Path, bag_dir: Path, log: Callable[[str], None], *,
+           smoke: bool = False) -> dict[str, Any]:
+    """Run the suite with the recorder for ``duration_s``; counts, CPU and the bag summary.
+
+    Smoke runs use normal scheduling for every node: on a machine loaded by other work, a
+    recorder at normal priority beside the SCHED_FIFO loop gets too little CPU to finish
+    within the smoke budget (the full run measures exactly that, with SCHED_FIFO).
+    """
     shutil.rmtree(bag_dir, ignore_errors=True)
     bag_dir.parent.mkdir(parents=True, exist_ok=True)
-    spec = LoopSpec(controllers='one', recorder=True, glove=True)
+    fifo = {'priority': 0, 'controller_priority': 0} if smoke else {}
+    spec = LoopSpec(controllers='one', recorder=True, glove=True, **fifo)
     log(f'recording: {spec.label}, {duration_s:g} s')
     loop = Loop(spec, work, bag_dir)
     observer = Observer(loop)
@@ -168,11 +178,33 @@ def record(duration_s: float, work: Path, bag_dir: Path, log: Callable[[str], No
         codes = loop.close()
     summary = _SUMMARY.search(loop.suite.log('bag_recorder'))
     if codes.get('bag_recorder') != 0 or summary is None:
-        msg = (f'bag_recorder ended with {codes.get("bag_recorder")}:\n'
+        msg = (f'bag_recorder ended with {codes.get("bag_recorder")} (-9: it had not '
+               'finalised the bag 90 s after SIGINT: starved of CPU):\n'
                f'{loop.suite.log("bag_recorder")[-2000:]}')
         raise BenchError(msg)
     return {'observer': observer, 'recorder_cores': cores,
             'recorder_reported_lost': int(summary.group(3)), 'duration_s': duration_s}
+
+
+def _own_diagnostics(observer: Observer, missing: Counter[tuple[str, int]],
+                     ) -> set[tuple[str, int]]:
+    """Missing /diagnostics messages that are the recorder's own status.
+
+    The recorder does not receive (so does not record) what it publishes itself; those are not
+    messages lost from the suite, and are reported apart.
+    """
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import deserialize_message
+
+    own = set()
+    for key in missing:
+        data = observer.samples.get(key)
+        if data is None:
+            continue
+        msg = deserialize_message(data, DiagnosticArray)
+        if msg.status and all(status.name.startswith('bag_recorder:') for status in msg.status):
+            own.add(key)
+    return own
 
 
 def run(*, smoke: bool, repeats: int, log: Callable[[str], None]) -> dict[str, Any]:
@@ -180,11 +212,13 @@ def run(*, smoke: bool, repeats: int, log: Callable[[str], None]) -> dict[str, A
     duration_s = 3.0 if smoke else 60.0
     with tempfile.TemporaryDirectory(prefix='bench-recording-') as tmp:
         work = Path(tmp)
-        recorded = record(duration_s, work / 'suite', BAG_DIR, log)
+        recorded = record(duration_s, work / 'suite', BAG_DIR, log, smoke=smoke)
         log('reading the bag back')
         rows, bag_hashes = _read_bag(BAG_DIR)
         observer: Observer = recorded['observer']
         missing = observer.counts - bag_hashes  # Counter subtraction keeps positives only
+        own = _own_diagnostics(observer, missing)
+        own_count = sum(missing.pop(key) for key in own)
         lost_by_topic: Counter[str] = Counter()
         for (topic, _), count in missing.items():
             lost_by_topic[topic] += count
@@ -205,6 +239,7 @@ def run(*, smoke: bool, repeats: int, log: Callable[[str], None]) -> dict[str, A
         'observed_messages': float(sum(observer.per_topic.values())),
         'lost_messages': float(sum(lost_by_topic.values())),
         'recorder_reported_lost': float(recorded['recorder_reported_lost']),
+        'recorder_own_diagnostics_not_in_bag': float(own_count),
     }
     for topic in sorted(observer.topics):
         key = topic.strip('/').replace('/', '_')
@@ -230,5 +265,7 @@ def run(*, smoke: bool, repeats: int, log: Callable[[str], None]) -> dict[str, A
             'lost = such messages (matched by content hash) missing from the bag, plus the '
             "recorder's own message_lost/writer-drop count",
             f'bag kept in {BAG_DIR} for the analysis case',
+            f"the recorder's own /diagnostics are not in its bag ({own_count} in the window); "
+            'not counted as lost',
         ],
     }

@@ -169,6 +169,7 @@ class Status:
 
     received_s: float  # time.monotonic()
     values: dict[str, str]
+    stamp_s: float = 0.0  # header.stamp of the DiagnosticArray: the node's clock at publishing
 
 
 class DiagMonitor:
@@ -204,9 +205,11 @@ class DiagMonitor:
 
     def _on_diagnostics(self, msg: Any) -> None:
         now = time.monotonic()
+        stamp_s = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         with self._lock:
             for status in msg.status:
-                self.latest[status.name] = Status(now, {kv.key: kv.value for kv in status.values})
+                self.latest[status.name] = Status(
+                    now, {kv.key: kv.value for kv in status.values}, stamp_s)
 
     def get(self, name: str) -> Status | None:
         """The latest status called ``name``."""

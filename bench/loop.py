@@ -50,7 +50,8 @@ class LoopSpec:
     """What one run starts."""
 
     controllers: str = 'one'     # 'one' (one node for all joints) or 'finger' (one per finger)
-    priority: int = FIFO_PRIORITY  # SCHED_FIFO priority of hand_sim and controllers; 0: normal
+    priority: int = FIFO_PRIORITY  # SCHED_FIFO priority of hand_sim; 0: normal scheduling
+    controller_priority: int = FIFO_PRIORITY  # of the controllers
     recorder: bool = True
     glove: bool = False          # glove_publisher + glove_bridge drive the references
     lockstep: bool = False
@@ -62,7 +63,10 @@ class LoopSpec:
         parts = ['lockstep' if self.lockstep else 'realtime',
                  f'{12 * self.hands} joints',
                  '1 controller' if self.controllers == 'one' else 'controller per finger',
-                 f'SCHED_FIFO {self.priority}' if self.priority else 'normal scheduling']
+                 f'hand_sim SCHED_FIFO {self.priority}' if self.priority
+                 else 'hand_sim normal scheduling',
+                 f'controllers SCHED_FIFO {self.controller_priority}'
+                 if self.controller_priority else 'controllers normal scheduling']
         if self.recorder:
             parts.append('bag_recorder')
         if self.glove:
@@ -73,8 +77,10 @@ class LoopSpec:
 class Loop:
     """A running suite: processes, monitor, the names of the controllers."""
 
-    def __init__(self, spec: LoopSpec, work_dir: Path, bag_dir: Path | None = None) -> None:
+    def __init__(self, spec: LoopSpec, work_dir: Path, bag_dir: Path | None = None, *,
+                 settle_s: float = SETTLE_S) -> None:
         self.spec = spec
+        self._settle_s = settle_s
         self.suite = Suite(work_dir)
         self.monitor: DiagMonitor | None = None
         self.controllers: list[str] = []
@@ -117,8 +123,10 @@ class Loop:
                 groups += [(f'{prefix}{finger}_controller',
                             [f'{prefix}{name}' for name in finger_joints(finger)])
                            for finger in FINGERS]
+        controller_fifo = (['--realtime-priority', str(spec.controller_priority)]
+                           if spec.controller_priority else [])
         for name, names in groups:
-            args = [*fifo, '--ros-args', '--params-file',
+            args = [*controller_fifo, '--ros-args', '--params-file',
                     str(CONFIG / 'joint_controller.yaml')]
             if name != 'joint_controller':
                 args += ['-r', f'__node:={name}']
@@ -183,7 +191,7 @@ class Loop:
             return True
 
         monitor.wait_for('every node of the loop running', running, 60.0, suite)
-        time.sleep(SETTLE_S)
+        time.sleep(self._settle_s)
 
     # -- measuring ---------------------------------------------------------------------------
 
@@ -203,13 +211,22 @@ class Loop:
         cores = meter.stop()
         self.suite.check_alive()
         sim0, sim1 = before[SIM_STATUS], after[SIM_STATUS]
-        dt = sim1.received_s - sim0.received_s
+
+        def elapsed_s(first: Status, last: Status) -> float:
+            # Realtime: the publishing node's own stamps (its clock when it counted; immune to
+            # this process being scheduled late). Lockstep stamps are simulation time, so
+            # there the receipt times count (windows of seconds: ms of jitter).
+            if self.spec.lockstep:
+                return last.received_s - first.received_s
+            return last.stamp_s - first.stamp_s
+
+        dt = elapsed_s(sim0, sim1)
         steps = float(sim1.values['steps']) - float(sim0.values['steps'])
         rates = []
         for name in self.controllers:
             c0, c1 = before[f'{name}: controller'], after[f'{name}: controller']
             rates.append((float(c1.values['cycles']) - float(c0.values['cycles']))
-                         / (c1.received_s - c0.received_s))
+                         / elapsed_s(c0, c1))
         result: dict[str, Any] = {
             'wall_s': dt, 'steps': steps, 'step_rate_hz': steps / dt,
             'control_rate_hz': min(rates), 'cores': cores,
@@ -241,7 +258,11 @@ class Loop:
             order.append('bag_recorder')  # after the publishers: it sees their last messages
         try:
             for name in order:
-                codes[name] = suite.stop(name)
+                # The recorder writes its backlog and finalises the bag after SIGINT: on a
+                # loaded machine (it runs at normal priority beside SCHED_FIFO nodes) that can
+                # take tens of seconds.
+                codes[name] = suite.stop(name, timeout_s=90.0 if name == 'bag_recorder'
+                                         else 15.0)
         finally:
             if self.monitor is not None:
                 self.monitor.close()
