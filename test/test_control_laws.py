@@ -184,7 +184,8 @@ def _dynref(enabled: bool = True) -> DynamicReferenceArrays:
 
 def test_dynamic_reference_integrates_rate_limits_bounds_and_freezes():
     settings = _dynref()
-    # Joint errors 0.001 (slow), 0.1 (rate limited) and -0.2 (rate limited, negative).
+    # Motor-joint offset minus c: 0.001 (slow), 0.1 (rate limited) and -0.1501 (rate limited,
+    # negative).
     step = update_correction(settings, _a(0.0, 0.0, -0.0499), _a(0.2, 0.2, 0.0),
                              _a(0.199, 0.1, 0.2), np.array([True, True, True]), 1e-3)
     np.testing.assert_allclose(step.rate_rad_s, [0.015, 0.35, -0.1], atol=1e-9)
@@ -193,6 +194,28 @@ def test_dynamic_reference_integrates_rate_limits_bounds_and_freezes():
     frozen = update_correction(settings, _a(0.01, 0.01, 0.01), _a(0.2, 0.2, 0.2),
                                _a(0.0, 0.0, 0.0), np.array([False, False, False]), 1e-3)
     np.testing.assert_array_equal(frozen.correction_rad, 0.01)
+
+
+def test_dynamic_reference_follows_the_transmission_offset_not_the_motor_lag():
+    """dc/dt = k·((q_m − θ) − c): with the motor on its reference (q_m = θ_d + c) that is the
+    integral of the joint error k·(θ_d − θ); a motor lagging its reference by e_m changes
+    nothing (the sliding mode law rejects it), where integrating θ_d − θ would store it."""
+    settings = _dynref()
+    theta_d, theta, correction = 0.30, 0.29, _a(0.01, 0.01, 0.01)
+    on_reference = theta_d + correction          # motor exactly on θ_d + c
+    lagging = on_reference - 0.004               # motor 0.004 rad behind its reference
+    active = np.ones(3, dtype=bool)
+    step = update_correction(settings, correction, on_reference, np.full(3, theta), active, 1e-3)
+    np.testing.assert_allclose(step.rate_rad_s, 15.0 * (theta_d - theta), rtol=1e-9)
+    step = update_correction(settings, correction, lagging, np.full(3, theta), active, 1e-3)
+    # The offset q_m − θ is 0.016 rad: c (0.01) moves towards it, not towards 0.024.
+    np.testing.assert_allclose(step.rate_rad_s, 15.0 * (0.016 - 0.01), rtol=1e-9)
+    # Held at a fixed offset, c converges to it (67 ms time constant) and stops.
+    c = _a(0.0, 0.0, 0.0)
+    for _ in range(2000):
+        c = update_correction(settings, c, _a(0.5, 0.5, 0.5), _a(0.48, 0.48, 0.48), active,
+                              1e-3).correction_rad
+    np.testing.assert_allclose(c, 0.02, atol=1e-12)
 
 
 def test_disabled_dynamic_reference_returns_its_alignment_to_zero_at_the_rate_limit():

@@ -9,7 +9,7 @@ Per cycle and for all joints at once (numpy arrays of shape (n,), no per-joint l
 4. on a switch, the new law's state is initialised bumplessly: entering free motion, the
    dynamic reference is aligned so that the motor reference equals the measured motor angle;
    entering contact, the PI integrator starts from zero;
-5. the dynamic variable reference integrates the joint error (:mod:`.dynref`);
+5. the dynamic variable reference follows the motor-joint offset (:mod:`.dynref`);
 6. both laws are evaluated (:mod:`.smc`, :mod:`.impedance`), the active one selected;
 7. after a switch the command is low-passed (first order, from the previous command) for a
    few time constants, so the current stays continuous; then saturated;
@@ -403,10 +403,10 @@ class ParallelController:
         correction = np.where(decision.to_free, aligned_correction(
             c.dynamic_reference, meas.motor_angle_rad, ref.position_rad), state.correction_rad)
         integrator = np.where(contact & ~decision.to_contact, state.integrator_a, 0.0)
-        step = update_correction(c.dynamic_reference, correction, ref.position_rad,
+        step = update_correction(c.dynamic_reference, correction, meas.motor_angle_rad,
                                  meas.joint_angle_rad, ~contact & ~state.saturated, dt_s)
-        motor_ref = MotorReference(ref.position_rad + step.correction_rad,
-                                   ref.velocity_rad_s + step.rate_rad_s,
+        # The correction's rate is not fed forward (dynref: it carries the backlash impacts).
+        motor_ref = MotorReference(ref.position_rad + step.correction_rad, ref.velocity_rad_s,
                                    ref.acceleration_rad_s2, ref.jerk_rad_s3)
         smc = smc_current(c.smc, motor_ref, meas.motor_angle_rad, meas.motor_velocity_rad_s,
                           motor_acc)

@@ -274,15 +274,15 @@ def step_joints(c: FloatArray, x: FloatArray, meas: FloatArray, ref: FloatArray,
         active = (not contact) and x[X_SATURATED, j] == 0.0
         rate_limit = c[C_DR_MAX_RATE, j]
         if c[C_DR_ENABLED, j] != 0.0:
-            rate = (_clip(c[C_DR_GAIN, j] * (pos - ja), -rate_limit, rate_limit) if active
-                    else 0.0)
+            rate = (_clip(c[C_DR_GAIN, j] * ((ma - ja) - correction), -rate_limit, rate_limit)
+                    if active else 0.0)
         else:
             rate = _clip(-correction / dt_s, -rate_limit, rate_limit)
         new_correction = _clip(correction + dt_s * rate, -bound, bound)
-        correction_rate = (new_correction - correction) / dt_s
-        # Sliding mode law (smc.smc_current) on the motor reference θ_d + c.
+        # Sliding mode law (smc.smc_current) on the motor reference θ_d + c (c's rate is not
+        # fed forward, see dynref).
         g = c[C_GEAR, j]
-        r2 = g * (vel + correction_rate)
+        r2 = g * vel
         r3 = g * acc
         jerk_m = g * jerk
         e1 = g * ((pos + new_correction) - ma)
