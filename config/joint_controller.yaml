@@ -44,7 +44,7 @@ joint_controller:
       acceleration_filter_time_constant_s: 0.001  # [s] chosen: low pass on the differenced motor speed (x3 estimate)
     dynamic_reference:
       enabled: true  # [1] paper section 6 (off: --no-backlash-compensation)
-      gain_per_s: 15.0  # [1/s] chosen: integral gain on (target - joint angle); 67 ms time constant
+      gain_per_s: 15.0  # [1/s] chosen: gain of c towards the motor-joint offset, k·((q_m - θ) - c); 67 ms
       max_rate_rad_s: 0.35  # [rad/s] chosen: 20°/s, crosses the 2° backlash in 0.1 s
       max_correction_rad: 0.05235987755982989  # [rad] chosen: backlash 2° + tendon stretch at the 0.02 N·m load bound (0.85°), rounded up
     impedance:

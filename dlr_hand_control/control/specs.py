@@ -117,7 +117,7 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     # Dynamic variable reference, section 6 / Fig. 7(b).
     _b('dynamic_reference.enabled', True, 'paper section 6 (off: --no-backlash-compensation)'),
     _f('dynamic_reference.gain_per_s', 15.0, '1/s', 0.0, 1e4,
-       'chosen: integral gain on (target - joint angle); 67 ms time constant'),
+       'chosen: gain of c towards the motor-joint offset, k·((q_m - θ) - c); 67 ms'),
     _f('dynamic_reference.max_rate_rad_s', 0.35, 'rad/s', 0.0, 100.0,
        'chosen: 20°/s, crosses the 2° backlash in 0.1 s'),
     _f('dynamic_reference.max_correction_rad', 3.0 * _DEG, 'rad', 0.0, 1.0,
