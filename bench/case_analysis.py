@@ -68,7 +68,8 @@ def run(*, smoke: bool, repeats: int, log: Callable[[str], None]) -> dict[str, A
         with tempfile.TemporaryDirectory(prefix='bench-analysis-') as tmp:
             record(3.0 if smoke else 60.0, Path(tmp), BAG_DIR, log, smoke=smoke)
         (BAG_DIR.parent / 'all-topics.json').write_text(json.dumps({'smoke': smoke}))
-    repeats = max(1, min(repeats, 1) if smoke else repeats)
+    # At most two passes: one deserialising pass over the 60 s bag takes 10-20 s here.
+    repeats = max(1, min(repeats, 1 if smoke else 2))
     analyze_rates, reader_rates = [], []
     analysed = total = 0
     analysed_rates = []

@@ -26,7 +26,7 @@ HANDS = (1, 2, 4)
 
 def run(*, smoke: bool, repeats: int, log: Callable[[str], None]) -> dict[str, Any]:
     """Case 6, realtime (see the module docstring)."""
-    total_s = 2.0 if smoke else 12.0
+    total_s = 2.0 if smoke else 9.0
     repeats = max(1, 1 if smoke else repeats)
     window_s = total_s / repeats
     metrics: dict[str, float] = {}

@@ -5,7 +5,7 @@ controller under SCHED_FIFO 10 (what held 1 kHz before, docs/interfaces.md); the
 controller per finger with SCHED_FIFO on hand_sim only (config/bringup.yaml's scheduling: four
 SCHED_FIFO controllers need nearly two cores and starve the recorder); then the single
 controller under normal scheduling. Each run is measured in ``repeats`` consecutive windows
-(30 s in all; 15 s for the normal-scheduling run) and the medians are reported. The smoke run
+(30 s in all; 9 s for the normal-scheduling run) and the medians are reported. The smoke run
 does the first configuration only.
 Baseline: :mod:`bench.pingpong` in timer mode at 1 kHz, same messages, same scheduling.
 
@@ -121,11 +121,13 @@ def run(*, smoke: bool, repeats: int, log: Callable[[str], None]) -> dict[str, A
             log(f'baseline: rclpy ping-pong at 1 kHz, '
                 f'{"SCHED_FIFO " + str(priority) if priority else "normal scheduling"}')
             values = baseline_windows(work / key, priority=priority,
-                                      window_s=min(window_s, 5.0), repeats=repeats)
+                                      window_s=min(window_s, 5.0 if priority else 2.0),
+                                      repeats=repeats)
             baseline.update({f'{key}.{name}': value for name, value in values.items()})
         for key, spec in runs:
-            # The comparison run under normal scheduling gets half the time (budget of make bench).
-            run_window_s = window_s / 2 if key == 'one_normal' else window_s
+            # The comparison run under normal scheduling gets 30 % of the time (make bench's
+            # budget of 8 minutes).
+            run_window_s = 0.3 * window_s if key == 'one_normal' else window_s
             log(f'{key}: {spec.label}, {repeats} × {run_window_s:g} s')
             values = loop_windows(spec, work / key, window_s=run_window_s, repeats=repeats,
                                   log=log, smoke=smoke)

@@ -126,9 +126,12 @@ class PingNode(Node):
             self._close_window(now)
             if len(self._windows) >= self._options.windows:
                 self.finished = True
-                Path(self._options.out).write_text(json.dumps({
+                out = Path(self._options.out)
+                partial = out.with_suffix('.partial')
+                partial.write_text(json.dumps({
                     'mode': self._options.mode, 'windows': self._windows,
                     'sched_fifo': os.sched_getscheduler(0) == os.SCHED_FIFO}))
+                partial.replace(out)  # atomic: the runner never reads half a file
             else:
                 self._window_start_ns = now
 
