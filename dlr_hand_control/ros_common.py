@@ -255,12 +255,15 @@ def _spin_events(executor: Any, node: Node) -> None:
     With rclpy 7.1 (Jazzy, PyPI wheels) ``EventsExecutor.spin()`` never returns to the
     interpreter: it ignores Ctrl-C, SIGTERM and ``rclpy.shutdown()``, and its timers did not
     fire. ``spin_once`` works; between calls Python runs the signal handlers, so Ctrl-C and
-    SIGTERM end the loop as with the SingleThreadedExecutor. SIGTERM only sets a flag here:
-    an exception raised inside a callback would be logged by the executor as a fatal error.
+    SIGTERM end the loop as with the SingleThreadedExecutor. Both only set a flag here: an
+    exception raised inside a callback would be logged by the executor as a fatal error, and
+    rclpy's own SIGINT handler shut the context down under hand_sim's publishing timer, which
+    the executor logged as ``[FATAL] Exception in 'timers' callback`` on most Ctrl-Cs.
     """
     context = node.context
     stop: list[int] = []
     signal.signal(signal.SIGTERM, lambda signum, frame: stop.append(signum))
+    signal.signal(signal.SIGINT, lambda signum, frame: stop.append(signum))
     while context.ok() and not stop:
         try:
             executor.spin_once(timeout_sec=0.1)
