@@ -29,7 +29,7 @@ RATIO_TARGET = 0.8
 def run(*, smoke: bool, repeats: int, log: Callable[[str], None]) -> dict[str, Any]:
     """Case 2 (see the module docstring)."""
     repeats = max(1, min(repeats, 2) if smoke else repeats)
-    window_s = 1.5 if smoke else 5.0
+    window_s = 1.5 if smoke else 3.0
     with tempfile.TemporaryDirectory(prefix='bench-lockstep-') as tmp:
         work = Path(tmp)
         log(f'baseline: rclpy ping-pong, free running, {repeats} × {window_s:g} s')

@@ -121,7 +121,7 @@ def run(*, smoke: bool, repeats: int, log: Callable[[str], None]) -> dict[str, A
             log(f'baseline: rclpy ping-pong at 1 kHz, '
                 f'{"SCHED_FIFO " + str(priority) if priority else "normal scheduling"}')
             values = baseline_windows(work / key, priority=priority,
-                                      window_s=min(window_s, 5.0 if priority else 2.0),
+                                      window_s=min(window_s, 4.0 if priority else 2.0),
                                       repeats=repeats)
             baseline.update({f'{key}.{name}': value for name, value in values.items()})
         for key, spec in runs:
