@@ -50,7 +50,7 @@ from dlr_hand_control.experiments.fast_loop import (
 )
 from dlr_hand_sim.plant import HandPlant, build_plant_params
 from dlr_hand_sim.plant import fast as plant_fast
-from dlr_hand_sim.plant.fast import compiled
+from dlr_hand_sim.plant.fast import compiled, refresh_cache
 from dlr_hand_sim.plant.joints import hand_joint_names
 
 if TYPE_CHECKING:
@@ -213,6 +213,9 @@ def ode_rhs(_t: float, y: FloatArray, p: FloatArray, command: FloatArray) -> Flo
         dy[3 * count + j] = v1
         dy[4 * count + j] = force1 / p[plant_fast.INERTIA_L, j]
     return dy
+
+
+refresh_cache((ode_rhs,), (__file__, plant_fast.__file__))
 
 
 def solve_ivp_run(hands: int, sim_s: float, method: str, rtol: float,

@@ -227,3 +227,35 @@ def test_growth_workload_runs_on_more_joints() -> None:
         results.append(loop.run(start, 300, record=False).plant_state)
     np.testing.assert_allclose(results[1][:, 12:], results[0], rtol=0.0, atol=TOLERANCE)
     np.testing.assert_allclose(results[1][:, :12], results[0], rtol=0.0, atol=TOLERANCE)
+
+
+def test_a_changed_callee_recompiles_the_caller(tmp_path: Any) -> None:
+    """numba's cache checks only the caller's own file; refresh_cache covers the callees.
+
+    Two throw-away modules in fresh processes: after the callee's law changes, the cached
+    caller must run the new law (without the refresh it ran the old one: the stale kernel
+    the robustness work met once).
+    """
+    import subprocess
+    import sys
+
+    callee = tmp_path / 'fast_callee.py'
+    (tmp_path / 'fast_caller.py').write_text(
+        'import fast_callee\n'
+        'from dlr_hand_sim.plant.fast import compiled, refresh_cache\n'
+        '@compiled\n'
+        'def run(x):\n'
+        '    return fast_callee.law(x)\n'
+        'refresh_cache((run,), (__file__, fast_callee.__file__))\n')
+
+    def result(law: str) -> str:
+        callee.write_text(f'from dlr_hand_sim.plant.fast import compiled\n'
+                          f'@compiled\ndef law(x):\n    return {law}\n')
+        done = subprocess.run(
+            [sys.executable, '-c', 'import fast_caller; print(fast_caller.run(1.0))'],
+            cwd=tmp_path, capture_output=True, text=True, check=True, timeout=120)
+        return done.stdout.strip()
+
+    assert result('x + 1.0') == '2.0'
+    assert result('x + 1.0') == '2.0'   # from the cache
+    assert result('x * 10.0') == '10.0'

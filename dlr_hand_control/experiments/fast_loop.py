@@ -45,7 +45,7 @@ from dlr_hand_control.experiments.runner import (
 )
 from dlr_hand_control.experiments.scenarios import JOINT, OBSTACLE_STIFFNESS_NM_PER_RAD
 from dlr_hand_sim.plant import fast as plant_fast
-from dlr_hand_sim.plant.fast import COMPILED, compiled
+from dlr_hand_sim.plant.fast import COMPILED, compiled, refresh_cache
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -298,6 +298,10 @@ def _run_loop(plant_params: FloatArray, plant_flags: IntArray, config: FloatArra
         plant_fast.step_joints(plant_params, plant_flags, state, command, dt_s, applied)
         plant_fast.measure_joints(plant_params, plant_flags, state, meas)
     return steps
+
+
+# The loop embeds the plant and controller kernels: recompile it when any of them changed.
+refresh_cache((_evaluate, _run_loop), (__file__, plant_fast.__file__, ctrl.__file__))
 
 
 def scenario_retargets(scenario: Scenario, joint_names: Sequence[str], dt_s: float,

@@ -25,7 +25,9 @@ slow); :data:`COMPILED` tells which.
 
 from __future__ import annotations
 
+import hashlib
 import math
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar, cast
 
 import numpy as np
@@ -33,7 +35,7 @@ import numpy as np
 from dlr_hand_sim.plant.params import FloatArray
 
 if TYPE_CHECKING:
-    from collections.abc import Callable
+    from collections.abc import Callable, Sequence
 
     from dlr_hand_sim.plant.model import HandPlant
 
@@ -54,6 +56,35 @@ def compiled(func: _F) -> _F:
     if _numba is None:  # pragma: no cover
         return func
     return cast('_F', _numba.njit(cache=True, nogil=True)(func))
+
+
+def refresh_cache(kernels: Sequence[Any], sources: Sequence[str | Path]) -> None:
+    """Drop the cached machine code of ``kernels`` when any file of ``sources`` changed.
+
+    numba checks a cached function against its *own* file only, but the code of the compiled
+    functions it calls from other modules (and their module constants) is embedded in it: a
+    change of the controller kernel would otherwise leave the loop running the old law. The
+    digest of all ``sources`` is kept beside numba's cache; call this at import, before the
+    kernels are first called.
+    """
+    if _numba is None:  # pragma: no cover
+        return
+    digest = hashlib.sha256(b''.join(Path(source).read_bytes() for source in sources))
+    text = digest.hexdigest()
+    for kernel in kernels:
+        cache = kernel._cache
+        stamp = Path(cache._cache_path) / f'{kernel.py_func.__qualname__}.sources.sha256'
+        try:
+            if stamp.read_text() == text:
+                continue
+        except OSError:
+            pass
+        cache.flush()
+        try:
+            stamp.parent.mkdir(parents=True, exist_ok=True)
+            stamp.write_text(text)
+        except OSError:  # a read-only cache directory: numba will not write there either
+            pass
 
 
 # Rows of the packed parameter array (one column per joint). Module constants, so numba folds
