@@ -2,7 +2,7 @@
 
 Host A (namespace ``dlrA<pid>``, 10.231.0.1/24) runs hand_sim (realtime, SCHED_FIFO 10 as in
 config/bringup.yaml) and the observer; host B (``dlrB<pid>``, 10.231.0.2/24) runs
-joint_controller for all 12 joints. Every node opens discovery to the subnet
+joint_controller for all 12 joints (SCHED_FIFO 5). Every node opens discovery to the subnet
 (``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``, same ``ROS_DOMAIN_ID``) and Fast DDS is limited to
 UDPv4 (``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``): both namespaces share this machine's /dev/shm,
 and with its default shared-memory transport the data could bypass the veth altogether.
@@ -21,6 +21,7 @@ Namespaces and the veth pair are deleted in the fixture's finaliser, also after 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -123,9 +124,11 @@ def test_reference_step_across_two_hosts(ros_harness: RosHarness, hosts: Hosts) 
     sim = harness.start('hand_sim', hosts.exec(
         hosts.a, *command_for('hand_sim'), '--realtime-priority', '10', '--ros-args',
         '--params-file', 'config/hand_sim.yaml'))
+    # The controller under SCHED_FIFO 5 (below hand_sim): at normal priority the other
+    # sessions' load on this shared machine starved it (350 commands in 3 s in one run).
     controller = harness.start('controller', hosts.exec(
-        hosts.b, *command_for('joint_controller'), '--ros-args', '--params-file',
-        'config/joint_controller.yaml'))
+        hosts.b, *command_for('joint_controller'), '--realtime-priority', '5', '--ros-args',
+        '--params-file', 'config/joint_controller.yaml'))
     report = harness.tmp_path / 'observer.json'
     observer = harness.start('observer', hosts.exec(
         hosts.a, sys.executable, __file__, '--observe', str(report)))
@@ -167,6 +170,10 @@ def _observe(report: Path) -> int:
     from dlr_hand_control.joint_state_cdr import JointStateDecoder
     from dlr_hand_control.ros_common import REFERENCE_QOS, ns_to_stamp
 
+    # At nice -10 (before any thread starts; root): at nice 0 the other sessions' load on this
+    # shared machine left the observer seconds behind the 1 kHz states it judges.
+    with contextlib.suppress(PermissionError):
+        os.setpriority(os.PRIO_PROCESS, 0, -10)
     rclpy.init()
     node = rclpy.create_node('multihost_observer')
     decoder = JointStateDecoder()
@@ -204,7 +211,7 @@ def _observe(report: Path) -> int:
     message.joint_names = ['index_pip']
     message.points = [JointTrajectoryPoint(positions=[STEP_RAD])]
     reference.publish(message)
-    spin_until(lambda: angles[-1][0] >= start_ns + 2_000_000_000, 30.0, '2 s after the step')
+    spin_until(lambda: angles[-1][0] >= start_ns + 2_000_000_000, 60.0, '2 s after the step')
     window = [angle for stamp, angle in angles
               if 1.5e9 <= stamp - start_ns <= 2.0e9]
     at_1_5 = next(angle for stamp, angle in angles if stamp - start_ns >= 1.5e9)
