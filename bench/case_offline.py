@@ -7,7 +7,9 @@ Workload: every joint of 1, 2 or 4 hands (12, 24, 48 joints) runs the parallel c
 dynamic reference and the plant's contact modes all run.
 
 * ``rtf_<n>_joints``: simulated seconds per wall second of :class:`FastClosedLoop` (compiled
-  whole loop, recording every cycle as the experiment runner does), median over repeats.
+  whole loop), median over repeats; ``cpu_rtf_*`` per CPU second of the thread;
+  ``rtf_12_joints_recorded``: the same keeping every cycle's signals, as the experiment
+  runner does (the baseline keeps nothing, so the targets use the loop without recording).
 * ``numpy_rtf_12_joints``: the same loop with the numpy reference classes stepped from
   Python (the runner's path) -- for scale, not a target.
 * Baseline: the same plant as a continuous ODE integrated with ``scipy.integrate.solve_ivp``,
@@ -84,11 +86,14 @@ def workload(hands: int, substeps: int = 2) -> tuple[HandPlant, Any, list[Retarg
     return plant, config, [Retarget(round(0.1 / DT_S), target_ref, 0.8)]
 
 
-def fast_rtf(hands: int, sim_s: float, repeats: int) -> tuple[float, float, FloatArray]:
+def fast_rtf(hands: int, sim_s: float, repeats: int, *, record: bool = False
+             ) -> tuple[float, float, FloatArray]:
     """Median real-time factors (wall, CPU of this thread) of the compiled loop, final state.
 
     The CPU figure (``time.thread_time``) is what the loop costs when it has a core to
     itself; on a shared, loaded machine the wall figure is lower by the share it got.
+    ``record``: keep every cycle's signals as the experiment runner does (the baseline keeps
+    nothing, so the targets use the loop without it).
     """
     plant, config, events = workload(hands)
     loop = FastClosedLoop(plant, config, DT_S)
@@ -99,7 +104,7 @@ def fast_rtf(hands: int, sim_s: float, repeats: int) -> tuple[float, float, Floa
     result = None
     for _ in range(repeats):
         began, began_cpu = time.perf_counter(), time.thread_time()
-        result = loop.run(start, steps, events)
+        result = loop.run(start, steps, events, record=record)
         cpu.append(sim_s / max(time.thread_time() - began_cpu, 1e-9))
         wall.append(sim_s / (time.perf_counter() - began))
     assert result is not None
@@ -328,6 +333,11 @@ def run(*, smoke: bool, repeats: int, log: Callable[[str], None]) -> dict[str, A
         metrics[f'cpu_rtf_{joints}_joints'] = cpu
         log(f'compiled loop, {joints} joints: {wall:.0f}× real time ({cpu:.0f}× per CPU '
             'second)')
+    wall, cpu, _ = fast_rtf(1, sim_s, repeats, record=True)
+    metrics['rtf_12_joints_recorded'] = wall
+    metrics['cpu_rtf_12_joints_recorded'] = cpu
+    log(f'compiled loop, 12 joints, recording every signal: {wall:.0f}× real time '
+        f'({cpu:.0f}× per CPU second)')
     metrics['numpy_rtf_12_joints'] = numpy_rtf(0.3 if smoke else 1.0)
     log(f'numpy reference loop, 12 joints: {metrics["numpy_rtf_12_joints"]:.2f}× real time')
     # Accuracy: both the compiled loop and the baseline against the fine-step reference.

@@ -52,10 +52,15 @@ _F = TypeVar('_F', bound='Callable[..., Any]')
 
 
 def compiled(func: _F) -> _F:
-    """``numba.njit(cache=True)`` when numba is available (no fastmath: IEEE order kept)."""
+    """``numba.njit(cache=True)`` when numba is available.
+
+    No fastmath: the IEEE order of operations is kept. numpy's error model: x / 0 gives inf or
+    NaN as in the reference (which then takes the run over), not ZeroDivisionError; it also
+    saves a zero test per division.
+    """
     if _numba is None:  # pragma: no cover
         return func
-    return cast('_F', _numba.njit(cache=True, nogil=True)(func))
+    return cast('_F', _numba.njit(cache=True, nogil=True, error_model='numpy')(func))
 
 
 def refresh_cache(kernels: Sequence[Any], sources: Sequence[str | Path]) -> None:
