@@ -361,7 +361,8 @@ def test_an_interrupted_sweep_keeps_its_samples_and_resume_completes_it(sweep32,
 def test_ctrl_c_stops_the_cli_keeping_samples_and_resume_continues(sweep32, tmp_path, capsys):
     path = tmp_path / 'cli.jsonl'
     # 16 samples: enough that the sweep cannot finish before the interrupt on a quiet machine
-    # (4 took ~1 s), few enough to resume quickly.
+    # (4 took ~1 s), few enough to resume quickly. The child steps the numpy reference loop:
+    # the compiled one finishes 16 samples before the first result line can be seen.
     command = ['sweep', '--experiment', 'fig7b', '--controller', 'smc', '--samples', '16',
                '--spread', '0.3', '--method', 'uniform', '--results', str(path)]
     process = subprocess.Popen(
@@ -371,7 +372,8 @@ def test_ctrl_c_stops_the_cli_keeping_samples_and_resume_continues(sweep32, tmp_
          'signal.signal(signal.SIGINT, signal.default_int_handler); '
          'from dlr_hand_control.cli import main; sys.exit(main(sys.argv[1:]))',
          *command, '--workers', '2'],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, 'DLR_HAND_OFFLINE_ENGINE': 'reference'})
     deadline = time.monotonic() + 60.0
     while time.monotonic() < deadline and (
             not path.exists() or len(path.read_text().splitlines()) < 2):
@@ -394,11 +396,14 @@ def test_ctrl_c_stops_the_cli_keeping_samples_and_resume_continues(sweep32, tmp_
 # --- the measurement --------------------------------------------------------------------------
 
 
-def test_smc_and_pid_over_32_plants_at_30_percent(sweep32):
-    """The report of the 32-plant ±30 % sweep: both controllers' rates, and what breaks the
-    SMC. At ±30 % the SMC does *not* reach 95 % (docs/robustness.md): it holds every plant
-    whose viscous current demand B_m/K_I is at most 1.1 × the nominal model's (its design
-    bound is ±3 %), and what separates its failures is B_m/K_I, on the high side."""
+def test_smc_meets_fig7b_on_95_percent_of_32_plants_at_30_percent_pid_beside_it(sweep32):
+    """Issue 10's claim: on 32 plants within ±30 % (uniform, seed 0) the SMC, designed for
+    the nominal bounds, meets every fig7b target on at least 95 % of them (31 of 32); the
+    report shows the PID's rate beside it, a measurement asserted only to exist.
+
+    Measured with the dynamic reference of docs/control.md (c follows q_m − θ): 32/32; before
+    it (c integrating θ_d − θ, its rate fed forward) 24/32, failing at B_m/K_I > 1.16 ×.
+    """
     assert sweep32.complete and len(sweep32.results) == 2 * SAMPLES
     report = summarise(sweep32)
     smc, pid = report.controllers
@@ -410,18 +415,20 @@ def test_smc_and_pid_over_32_plants_at_30_percent(sweep32):
         assert [t.label for t in summary.targets] == [
             'final_error_deg <= 0.1', 'overshoot_deg <= 0.5',
             'settle_after_reference_end_s <= 0.3', 'motor_above_joint_over_backlash >= 0.4']
-    for result in sweep32.results:
-        demand = analysis_factors(result.factors)['B_m/K_I']
-        if result.controller == 'smc' and demand <= 1.1:
-            assert result.passed, (result.index, demand)
-    if smc.rate < 0.95:
-        breaks = smc.attributions[0]
-        assert breaks.target == 'all targets' and breaks.parameter == 'B_m/K_I'
-        assert breaks.side == 'high' and breaks.separation >= 0.8
+    failing = [(r.index, round(analysis_factors(r.factors)['B_m/K_I'], 3),
+                [t.label for t in r.targets if not t.passed])
+               for r in sweep32.results if r.controller == 'smc' and not r.passed]
+    assert smc.rate >= 0.95, failing
+    # The plants span the range that broke the old law: B_m/K_I from ≤ 0.75 to ≥ 1.3 ×.
+    demand = [analysis_factors(r.factors)['B_m/K_I'] for r in sweep32.results]
+    assert min(demand) <= 0.75 and max(demand) >= 1.3
+    assert 0.0 <= pid.rate <= 1.0                            # PID: measured, not a race
     text = format_report(report)
     assert '| target | SMC | PID |' in text
-    assert f'| all targets | {smc.passed_all}/32' in text
+    cells = [f'{s.passed_all}/32 ({100.0 * s.passed_all / SAMPLES:.0f} %)' for s in (smc, pid)]
+    assert f'| all targets | {cells[0]} | {cells[1]} |' in text
     payload = report_json(report)
+    assert payload['controllers']['smc']['passed_all'] == smc.passed_all
     assert payload['controllers']['pid']['passed_all'] == pid.passed_all
     print(f'\nfig7b ±30 %, 32 plants: SMC {smc.passed_all}/32, PID {pid.passed_all}/32')
 
