@@ -59,6 +59,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help='Markdown file to regenerate from bench/benchmarks_template.md')
     parser.add_argument('--check', action='store_true',
                         help='exit with 1 when a target is missed')
+    parser.add_argument('--render', type=Path, metavar='RESULTS',
+                        help='run nothing: regenerate --doc from this results file (after '
+                             'editing the template)')
     return parser
 
 
@@ -221,6 +224,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if options.repeats < 1:
         print('bench.run: --repeats must be >= 1', file=sys.stderr)
         return 2
+    if options.render is not None:
+        results = json.loads(options.render.read_text())
+        options.doc.write_text(render(results, TEMPLATE.read_text()))
+        print(f'bench.run: {options.doc} rendered from {options.render}')
+        return 0
     available = available_cases()
     wanted = [c.strip() for c in options.cases.split(',') if c.strip()] or available
     started = time.monotonic()
