@@ -24,7 +24,7 @@ from hypothesis import strategies as st
 
 from dlr_hand_control.control import ParallelController, load_controller_config
 from dlr_hand_control.control import fast as ctrl
-from dlr_hand_control.errors import ConfigError, FastLoopUnavailableError
+from dlr_hand_control.errors import ConfigError, DesignError, FastLoopUnavailableError
 from dlr_hand_control.experiments import build_scenario, run_experiment
 from dlr_hand_control.experiments.fast_loop import (
     FastClosedLoop,
@@ -140,7 +140,7 @@ def test_random_cases_match(case: tuple[Scenario, dict[str, object], float]) -> 
     try:
         load_controller_config(None, params.joint_names,
                                overrides=scenario.controller_overrides)
-    except ConfigError:  # e.g. a design the paper's conditions reject: not a loop case
+    except (ConfigError, DesignError):  # settings the config rejects: not a loop case
         return
     kwargs: dict[str, Any] = {'plant_params': params, 'obstacle_stiffness_nm_per_rad': stiffness}
     assert_same_recording(run_scenario(scenario, engine='reference', **kwargs),
