@@ -1,10 +1,11 @@
 """Robustness sweep (issue 10): sampling, the PID baseline, engines, results file and resume,
 failures, the report, and the measurement itself (SMC vs PID over perturbed plants).
 
-Cost: one fig7b run is about 0.9 s of CPU with the SMC and 0.5 s with the PID. The 32-plant
-sweep runs once (module fixture, 2 worker processes) and several tests read it; the other
-sweeps are 2-16 samples. Results are compared exactly (the simulation is deterministic; the
-same code runs in every engine), except the wall time of a run, which is not part of a result.
+Cost: one fig7b run is about 0.02 s of CPU with the SMC (compiled offline loop; 0.7 s with the
+numpy runner) and 0.4 s with the PID (numpy runner). The 32-plant sweep runs once (module
+fixture, 2 worker processes) and several tests read it; the other sweeps are 2-16 samples.
+Results are compared exactly (the simulation is deterministic; the same code runs in every
+engine), except the wall time of a run, which is not part of a result.
 """
 
 from __future__ import annotations
