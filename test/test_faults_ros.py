@@ -177,8 +177,10 @@ def test_controller_killed_while_moving_to_a_limit(harness: RosHarness) -> None:
 
     index_pip is sent to 110° (its upper limit, a legal target) in a 4 s quintic (peak 52°/s,
     inside the 1 rad/s reference bound) and its controller killed at 70 % of it (planned 92°,
-    36°/s). With 0 A after the watchdog the motor's viscous damping
-    stops the finger: it must come to rest without passing the limit. Meanwhile ring_pip
+    36°/s; where the other sessions' load starves index's controller the finger lags its plan
+    and is killed lower on its way: asserted is only that it was moving). With 0 A after the
+    watchdog the motor's viscous damping stops the finger: it must come to rest without passing
+    the limit. Meanwhile ring_pip
     follows a 3 s quintic from 5° to 35° (stamped, so its start is known to the nanosecond; its
     speed, at most 19°/s, is within the reference bounds, so the segment is not stretched):
     its angle stays within 0.5° of that quintic through the kill (the sliding mode tracks a
@@ -200,9 +202,9 @@ def test_controller_killed_while_moving_to_a_limit(harness: RosHarness) -> None:
     # normal priority the other sessions' load starved it for 60-270 ms many times a second.
     # One more real-time process stays within the kernel's real-time budget; two did not.
     start_controller(harness, 'ring_controller', ring, priority=RING_PRIORITY)
-    harness.wait_for('both controllers commanding', lambda: any(
-        v[f'{index[0]}.command'] == v[f'{ring[0]}.command'] == 'active'
-        for _, v in statuses(diagnostics, WATCHDOG_STATUS)[-1:]), 30.0)
+    harness.wait_for('both controllers commanding', lambda: all(any(
+        v[f'{joint}.command'] == 'active' for _, v in statuses(diagnostics, WATCHDOG_STATUS))
+        for joint in (index[0], ring[0])), 30.0)
     wait_for_reference_readers(harness, 2)
     send_reference(harness, harness.reference, {'ring_pip': 5.0 * DEG})
     wait_settled(harness, joints, 'ring_pip', 5.0 * DEG, 'ring at 5°')
