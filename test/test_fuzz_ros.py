@@ -147,7 +147,11 @@ def nodes(module_ros_harness: RosHarness) -> Iterator[RosHarness]:
                        f'{ROOT_CONFIG}/joint_controller.yaml')
     harness.start_node('glove_bridge', 'glove_bridge', '--ros-args', '--params-file',
                        f'{ROOT_CONFIG}/glove_bridge.yaml', '-r',
-                       '/hand/reference:=/fuzz/glove_reference')
+                       '/hand/reference:=/fuzz/glove_reference',
+                       # A stale frame is only stale while streaming (after a hold, older
+                       # stamps resume: a restarted glove); with the 0.2 s default a stall of
+                       # the loaded machine between two frames of a burst made one a resume.
+                       '-p', 'glove_timeout_s:=5.0')
     harness.diagnostics = harness.collect('/diagnostics', DiagnosticArray)  # type: ignore[attr-defined]
     wanted = ('hand_sim: commands', 'joint_controller: controller', 'glove_bridge: glove input')
     harness.wait_for('diagnostics of every node', lambda: all(
@@ -245,10 +249,13 @@ def test_fuzz_hand_sim_commands(nodes: RosHarness, sim_io: tuple[Any, Any, Any],
     total = int(before['accepted']) + int(before['rejected']) + len(items)
     after = _wait_counts(harness, diagnostics, 'hand_sim: commands', 'every command counted',
                          lambda v: int(v['accepted']) + int(v['rejected']) >= total)
-    assert int(after['accepted']) - int(before['accepted']) == accepted, (items, after)
-    for key, count in _counters(after).items():
-        if key != 'rejected_recently':
-            assert count - int(before[key]) == expected.get(key, 0), (key, items, after)
+    deltas = {key: int(after[key]) - int(before[key]) for key in after
+              if key.startswith(('accepted', 'rejected_')) and key != 'rejected_recently'}
+    sent = [(kind, getattr(msg, 'name', None), stamp_to_ns(msg.header.stamp)
+             if hasattr(msg, 'header') else None) for kind, msg in items]
+    assert deltas.pop('accepted') == accepted, (deltas, sent, latest_ns)
+    for key, count in deltas.items():
+        assert count == expected.get(key, 0), (key, deltas, sent, latest_ns)
     # Still stepping, and the hand stayed inside its limits with finite states throughout
     # (huge finite currents are accepted and saturate at the amplifier's 5 A).
     stamp_then = stamp_to_ns(states.messages[-1].header.stamp)
@@ -453,6 +460,7 @@ def test_fuzz_joint_controller_states_and_references(nodes: RosHarness, probe: C
     status = 'joint_controller: controller'
     before = _settled(harness, status)
     probe.commands.clear()
+    probe.states.clear()
     kinds = data.draw(st.lists(st.sampled_from(STATE_KINDS + REFERENCE_KINDS),
                                min_size=3, max_size=12))
     answered: list[int] = []
@@ -496,6 +504,9 @@ def test_fuzz_joint_controller_states_and_references(nodes: RosHarness, probe: C
         which = probe.faulted.get(stamp_to_ns(msg.header.stamp))
         if which is not None:  # a non-finite input faults that joint: exactly 0 A
             assert effort[which] == 0.0, (which, effort)
+    # The controller state (mode, θ_d, θ̇_d, τ_d, s, u per joint) is finite too, faults included.
+    for msg in probe.states.messages:
+        assert np.isfinite(np.asarray(msg.position)).all(), msg.position
     assert harness.processes['joint_controller'].poll() is None
 
 
