@@ -65,10 +65,11 @@ DEG = math.pi / 180.0
 TIMEOUT_S = 0.02  # hand_sim's command_timeout (its default)
 CURRENT_LIMIT_A = 5.0  # config/joint_controller.yaml current_limit_a = hand_sim's amplifier
 #: Scheduling: hand_sim under SCHED_FIFO 10 as config/bringup.yaml; controllers at normal
-#: priority, except the one whose tracking through a fault is judged (ring's, SCHED_FIFO 5,
-#: below hand_sim). More real-time processes (a second controller, the observer) pushed the
-#: real-time class over the kernel's budget: all of them throttled for ~53 ms every second.
-SIM_PRIORITY, CONTROLLER_PRIORITY, RING_PRIORITY = 10, 0, 5
+#: priority, except the one whose tracking through a fault is judged (SCHED_FIFO 5, below
+#: hand_sim: ring's in the kill test, the only one in the hand_sim restart test). More
+#: real-time processes (a second controller, the observer) pushed the real-time class over
+#: the kernel's budget: all of them throttled for ~53 ms every second.
+SIM_PRIORITY, CONTROLLER_PRIORITY, TRACKED_PRIORITY = 10, 0, 5
 SIM_STATUS = 'hand_sim: simulation'
 WATCHDOG_STATUS = 'hand_sim: watchdog'
 CONTROLLER_ARGS = ('--params-file', 'config/joint_controller.yaml')
@@ -201,7 +202,7 @@ def test_controller_killed_while_moving_to_a_limit(harness: RosHarness) -> None:
     # ring's controller under SCHED_FIFO 5 (below hand_sim): its tracking is judged, and at
     # normal priority the other sessions' load starved it for 60-270 ms many times a second.
     # One more real-time process stays within the kernel's real-time budget; two did not.
-    start_controller(harness, 'ring_controller', ring, priority=RING_PRIORITY)
+    start_controller(harness, 'ring_controller', ring, priority=TRACKED_PRIORITY)
     harness.wait_for('both controllers commanding', lambda: all(any(
         v[f'{joint}.command'] == 'active' for _, v in statuses(diagnostics, WATCHDOG_STATUS))
         for joint in (index[0], ring[0])), 30.0)
@@ -286,7 +287,7 @@ def test_hand_sim_restart_while_the_controller_runs(harness: RosHarness) -> None
     joints = collect_states(harness, '/hand/joint_states')
     commands = collect_states(harness, '/hand/motor_current_command')
     diagnostics = harness.collect('/diagnostics', DiagnosticArray)
-    start_controller(harness, 'controller')
+    start_controller(harness, 'controller', priority=TRACKED_PRIORITY)  # judged: see the top
     harness.wait_for('the controller commanding', lambda: len(commands.messages) > 50, 30.0)
     wait_for_reference_readers(harness, 1)
     send_reference(harness, harness.reference, {'index_pip': 20.0 * DEG})
