@@ -500,7 +500,10 @@ class BagRecorderNode(Node):
         return on_message
 
     def _on_message_lost(self, entry: _Topic, status: Any) -> None:
-        entry.lost += int(status.total_count_change)
+        change = int(status.total_count_change)
+        if change <= 0:  # the middleware also reports events that lost nothing new
+            return
+        entry.lost += change
         self.get_logger().warning(f'{entry.name}: the middleware lost '
                                   f'{status.total_count_change} message(s) '
                                   f'({status.total_count} in all)')
