@@ -45,6 +45,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from dlr_hand_control.glove.profile import load_profile
 from dlr_hand_control.joint_io import joint_limits_rad
+from dlr_hand_control.joint_state_cdr import CdrError, JointStateDecoder
 from dlr_hand_control.ros_common import CONTROL_SUB_QOS, REFERENCE_QOS, STATE_QOS, stamp_to_ns
 from dlr_hand_sim.plant import DIP_NAMES, JOINT_NAMES
 
@@ -130,11 +131,20 @@ def _settled(harness: RosHarness, status: str, after_s: float = 0.6) -> dict[str
 def _truncated(msg: Any, cut: float) -> bytes:
     """The message's CDR bytes cut short after the 4-byte encapsulation header: never decodes.
 
-    Fewer than 4 bytes are not delivered to the node at all (the middleware drops a sample
-    without its encapsulation header), so they would never be counted.
+    rclpy's serialized bytes can end in a few bytes past the message (8 for a 2-name state),
+    and a cut among those still decodes, so the cut moves back until the node's own decoder
+    refuses it. Fewer than 4 bytes are not delivered to the node at all (the middleware drops
+    a sample without its encapsulation header), so they would never be counted.
     """
     blob = serialize_message(msg)
-    return blob[:4 + int(cut * (len(blob) - 5))]
+    size = 4 + int(cut * (len(blob) - 5))
+    while size > 4:
+        try:
+            JointStateDecoder().decode(blob[:size])
+        except CdrError:
+            break
+        size -= 1
+    return blob[:size]
 
 
 # ------------------------------------------------------------------------------- the nodes
