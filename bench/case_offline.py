@@ -29,6 +29,7 @@ from the reference (max over joints of motor and joint angle).
 from __future__ import annotations
 
 import math
+import os
 import time
 from typing import TYPE_CHECKING, Any
 
@@ -359,8 +360,13 @@ def run(*, smoke: bool, repeats: int, log: Callable[[str], None]) -> dict[str, A
                 'tried': ['smoke: the baseline is the cheapest solve_ivp run (not accurate), '
                           'so the speed-up is a lower bound']}
     else:
-        best = best_baseline(accuracy_s, reference, log, methods=METHODS, rtols=RTOLS,
-                             budget_s=60.0)
+        # The whole search (every method, rtol 1e-3..1e-8) costs 10-25 min; its winner on
+        # this workload was RK23 (bench/offline_notes.md has the table). `make bench` re-times
+        # the winner's tolerance ladder; DLR_BENCH_SOLVE_IVP_SEARCH=1 searches everything.
+        full = os.environ.get('DLR_BENCH_SOLVE_IVP_SEARCH') == '1'
+        best = best_baseline(accuracy_s, reference, log,
+                             methods=METHODS if full else ('RK23',),
+                             rtols=RTOLS if full else RTOLS[2:5], budget_s=60.0)
     baseline: dict[str, float] = {}
     if 'wall_s' in best:
         baseline['solve_ivp_rtf_12_joints'] = accuracy_s / best['wall_s']
