@@ -361,7 +361,7 @@ def run(*, smoke: bool, repeats: int, log: Callable[[str], None]) -> dict[str, A
                           'so the speed-up is a lower bound']}
     else:
         # The whole search (every method, rtol 1e-3..1e-8) costs 10-25 min; its winner on
-        # this workload was RK23 (bench/offline_notes.md has the table). `make bench` re-times
+        # this workload was RK23 (docs/benchmarks.md, section 3). `make bench` re-times
         # the winner's tolerance ladder; DLR_BENCH_SOLVE_IVP_SEARCH=1 searches everything.
         full = os.environ.get('DLR_BENCH_SOLVE_IVP_SEARCH') == '1'
         best = best_baseline(accuracy_s, reference, log,
