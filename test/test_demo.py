@@ -53,6 +53,20 @@ def test_demo_is_healthy(demo_run):
         assert f'{joint} *' in result.stdout, f'{joint} did not meet the object'
 
 
+def _stamps(bag, topic: str) -> set[int]:
+    """Header stamps [ns] of every message of ``topic`` in the bag, read with mcap_ros2."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    stamps: set[int] = set()
+    for path in sorted(bag.glob('*.mcap')):
+        with path.open('rb') as stream:
+            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+            for _, _, _, msg in reader.iter_decoded_messages(topics=[topic]):
+                stamps.add(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+    return stamps
+
+
 def test_demo_bag_holds_the_run(demo_run):
     _, bag = demo_run
     metadata = yaml.safe_load((bag / 'metadata.yaml').read_text())
@@ -64,7 +78,13 @@ def test_demo_bag_holds_the_run(demo_run):
     # may also hold some idle steps from before it): one joint and one motor state per step,
     # and four controllers answer each.
     assert counts['/hand/joint_states'] >= 6000
-    assert counts['/hand/motor_states'] == counts['/hand/joint_states']
+    # The recorder subscribes to each topic as it discovers it, so the two state streams may
+    # start a step or two apart; from the later start on, every step is in both.
+    assert abs(counts['/hand/motor_states'] - counts['/hand/joint_states']) <= 5
+    joint_stamps, motor_stamps = _stamps(bag, '/hand/joint_states'), _stamps(bag,
+                                                                          '/hand/motor_states')
+    start = max(min(joint_stamps), min(motor_stamps))
+    assert ({t for t in joint_stamps if t >= start} == {t for t in motor_stamps if t >= start})
     assert counts['/hand/motor_current_command'] >= 4 * 6000 * 0.98
     assert counts['/glove/joint_states'] >= 6 * 100 * 0.9  # 100 Hz glove, sim time
     assert counts['/hand/reference'] > 0 and counts['/clock'] >= 6000
