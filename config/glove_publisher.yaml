@@ -17,7 +17,7 @@ glove_publisher:
     # Multiplies every duration of the motions (2.0 = half as fast).
     time_scale: 1.0
     # Replay a recorded glove CSV instead of a motion ('' = motion). Frames are published at
-    # their recorded times (resolution 1/rate_hz); a malformed file stops the node (exit 2).
+    # their recorded times (polled at 1 kHz); a malformed file stops the node (exit 2).
     csv_file: ''
     # Gaussian sensor noise [rad] (standard deviation) and its seed; 0 = noise-free.
     noise_std_rad: 0.002

@@ -52,6 +52,8 @@ NODE_NAME = 'glove_publisher'
 GLOVE_TOPIC = '/glove/joint_states'
 PHASE_TOPIC = '/glove/phase'
 PROMPT_TOPIC = '/glove/calibration_pose'
+#: Polling period of a CSV replay [s] (its timing resolution).
+CSV_POLL_PERIOD_S = 0.001
 #: After wait_for_subscribers is reached on this side, give the subscribers' side of the DDS
 #: match this long to complete, so that nobody misses the first frame [ns].
 MATCH_GRACE_NS = 100_000_000
@@ -151,7 +153,11 @@ class GlovePublisherNode(Node):
         if self._motion_source is not None and self._motion_source.motion == (
                 MotionKind.CALIBRATION):
             self.create_subscription(String, PROMPT_TOPIC, self._on_prompt, LATCHED_QOS)
-        self._timer = self.create_timer(1.0 / rate_hz, self._on_timer)
+        # A recording is polled at 1 kHz whatever its rate: each row goes out within 1 ms of its
+        # recorded time (at 1/rate_hz a row could leave up to a glove period late, and the
+        # bridge and controllers, which schedule by stamp, would see it late).
+        period_s = CSV_POLL_PERIOD_S if csv_file else 1.0 / rate_hz
+        self._timer = self.create_timer(period_s, self._on_timer)
         DiagnosticsPublisher(self, self._collect_diagnostics)
         waiting = (f'; waiting for {self._wait_for} subscriber(s) on {GLOVE_TOPIC}'
                    if self._wait_for else '')

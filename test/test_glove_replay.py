@@ -77,6 +77,13 @@ def _start_hand(harness: RosHarness) -> tuple:
                        'config/glove_bridge.yaml', *SIM_TIME,
                        '-p', 'max_joint_speed_rad_s:=1.0', '-p', 'max_joint_accel_rad_s2:=20.0')
     harness.wait_for('the lockstep hand', lambda: len(states.messages) > 50, seconds=60)
+    # The glove may start only when the bridge's references reach the controller and this node:
+    # a reference published before the controller's reader matched is lost to it, and the hand
+    # would start the grasp later than in the run it is compared with.
+    harness.wait_for('the controller and this node on /hand/reference', lambda: (
+        harness.node.count_subscribers('/hand/reference') >= 2
+        and references.subscription.get_publisher_count() >= 1), seconds=60)
+    harness.spin(0.5)  # the controller's reader matches the bridge's writer (discovery)
     return states, references
 
 
