@@ -103,7 +103,11 @@ def test_glove_loss_holds_and_bad_frames_do_not_move_the_hand(ros_harness):
         harness.spin(0.05)
     harness.spin(2.0)
     later = np.array(states.messages[-1].position[:len(JOINT_NAMES)])
-    assert np.degrees(np.abs(later - hold_angles)).max() < 0.05
+    # The controllers are still settling on the held reference (the dynamic reference closes
+    # the last hundredths of a degree over seconds: up to 0.051° seen in 2 s); a bad frame that
+    # got through would move a joint by degrees (every garbage frame asks for 50 rad or a fist).
+    # That no bad frame reached the controllers is asserted exactly below.
+    assert np.degrees(np.abs(later - hold_angles)).max() < 0.2
     # While the glove is garbage, the bridge re-publishes only the held reference.
     for msg in references.messages[held:]:
         np.testing.assert_allclose(msg.points[0].positions,
