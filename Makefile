@@ -21,8 +21,18 @@ lint: venv
 typecheck: venv
 	$(BIN)/mypy
 
+# ROS-free tests in one process; each module with ROS process tests in a pytest process of its
+# own, so that no DDS participant, thread or subscription of one module's harnesses outlives it
+# into the timing of the next (alone, a module's realtime tests pass where, late in one long
+# process, they were starved). Exit code 5 = no ros test in that module.
+ROS_TEST_MODULES = $(shell grep -l 'mark\.ros' test/test_*.py)
+
 pytest: venv
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -m 'not ros'
+	@status=0; for module in $(ROS_TEST_MODULES); do \
+	    $(BIN)/python -m pytest -m ros $$module; code=$$?; \
+	    if [ $$code -ne 0 ] && [ $$code -ne 5 ]; then status=1; echo "FAILED MODULE: $$module"; fi; \
+	done; exit $$status
 
 test: lint typecheck pytest
 
