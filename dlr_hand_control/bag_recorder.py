@@ -343,6 +343,8 @@ class BagRecorderNode(Node):
         self.finished = False
         self.exit_code = 0
         self._use_sim_time = bool(self.get_parameter('use_sim_time').value)
+        self._waiting_for_clock_since_ns: int | None = None
+        self._clock_warned_ns = 0
         steady = steady_clock()  # timers keep running while simulation time stands still
         self._discovery_timer = self.create_timer(self._discovery_period_s, self._discover,
                                                   clock=steady)
@@ -433,7 +435,34 @@ class BagRecorderNode(Node):
 
     # -- discovery -------------------------------------------------------------------------
 
+    def _clock_ready(self) -> bool:
+        """Whether receive times can be taken: always on wall time; on sim time once /clock ran.
+
+        Before its first /clock message a sim-time clock reads 0, and a message received then
+        would be logged at bag time 0, seconds before its neighbours: a paced replay would
+        publish a burst of such messages at once and then stall. The recorder subscribes to
+        nothing until the clock runs (a publisher that waits for subscribers waits for that).
+        """
+        if not self._use_sim_time or self.get_clock().now().nanoseconds > 0:
+            if self._waiting_for_clock_since_ns is not None:
+                self.get_logger().info('/clock is running; subscribing')
+                self._waiting_for_clock_since_ns = None
+            return True
+        now_ns = time.monotonic_ns()
+        if self._waiting_for_clock_since_ns is None:
+            self._waiting_for_clock_since_ns = now_ns
+            self._clock_warned_ns = now_ns
+            self.get_logger().info('use_sim_time: waiting for /clock before subscribing')
+        elif now_ns - self._clock_warned_ns >= 5_000_000_000:
+            self._clock_warned_ns = now_ns
+            waited_s = (now_ns - self._waiting_for_clock_since_ns) / 1e9
+            self.get_logger().warning(f'use_sim_time: no /clock for {waited_s:.0f} s; nothing '
+                                      'is recorded until a clock runs')
+        return False
+
     def _discover(self) -> None:
+        if not self._clock_ready():
+            return
         for topic, types in self.get_topic_names_and_types():
             if topic in self._topics or topic in self._skipped or not self.wanted(topic):
                 continue

@@ -193,6 +193,64 @@ def test_sigkill_then_bag_repair_recovers_up_to_a_second_before(
         assert info.topics[topic].message_count == len(sequence)
 
 
+def test_recorder_on_sim_time_records_nothing_before_the_clock_runs(
+        ros_harness: RosHarness) -> None:
+    """Under use_sim_time a message received before /clock ran would get bag time 0.
+
+    The glove stream here starts before any clock, as when a recorder's /clock reader matches
+    later than its glove reader. Recorded at time 0, those frames would sit seconds before
+    their neighbours and a paced replay would burst them out, then stall (what happened to the
+    glove bag replay on a loaded machine). The recorder must subscribe only once the clock runs,
+    so every log time is a real simulation time, within the clock's span.
+    """
+    from builtin_interfaces.msg import Time
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    bag = ros_harness.tmp_path / 'sim'
+    node = ros_harness.node
+    glove = node.create_publisher(JointState, '/glove/joint_states', 100)
+    clock = node.create_publisher(Clock, '/clock', 100)
+    frame = JointState(name=['a'], position=[0.0])
+    ros_harness.start_node('recorder', 'bag_recorder', *recorder_args(
+        bag, '-p', 'use_sim_time:=true', '-p', 'topics:=[/glove/joint_states]'))
+    sent_before_clock = 0
+    end = time.monotonic() + 3.0
+    while time.monotonic() < end:  # the glove runs at ~100 Hz, no clock yet
+        glove.publish(frame)
+        sent_before_clock += 1
+        ros_harness.spin(0.01)
+    assert 'waiting for /clock before subscribing' in ros_harness.log('recorder')
+    assert 'recording /glove/joint_states' not in ros_harness.log('recorder')
+    sim_start_ns = 5_000_000_000  # simulation time starts at 5 s: 0 is then never a real stamp
+    clock_ns = sim_start_ns
+    frames_on_clock = 0
+    end = time.monotonic() + 4.0
+    while time.monotonic() < end:  # 1 ms of simulation time per ~1 ms wall
+        clock.publish(Clock(clock=Time(sec=clock_ns // 10**9, nanosec=clock_ns % 10**9)))
+        clock_ns += 1_000_000
+        if clock_ns % 10_000_000 == 0:
+            glove.publish(frame)
+            frames_on_clock += 1
+        ros_harness.spin(0.001)
+    assert ros_harness.stop('recorder') == 0, ros_harness.log('recorder')
+    log = ros_harness.log('recorder')
+    assert '/clock is running; subscribing' in log, log
+    log_times_ns = []
+    with (bag / next(p.name for p in bag.glob('*.mcap'))).open('rb') as stream:
+        for _, _, message in make_reader(stream).iter_messages():
+            log_times_ns.append(message.log_time)
+    # The recorder subscribes on its next discovery (0.2 s) after the clock ran: the glove
+    # frames after that are recorded, each at a simulation time the clock published.
+    assert len(log_times_ns) >= frames_on_clock // 2, (len(log_times_ns), frames_on_clock)
+    assert min(log_times_ns) >= sim_start_ns, min(log_times_ns)
+    assert max(log_times_ns) <= clock_ns
+    assert log_times_ns == sorted(log_times_ns)
+    print(f'sim-time recorder: {sent_before_clock} frames before the clock unrecorded, '
+          f'{len(log_times_ns)} of {frames_on_clock} on the clock recorded, first at '
+          f'{min(log_times_ns) / 1e9:.3f} s sim time')
+
+
 def test_recorder_refuses_an_existing_or_unwritable_target(ros_harness: RosHarness) -> None:
     existing = ros_harness.tmp_path / 'existing'
     existing.mkdir()

@@ -155,9 +155,14 @@ def test_the_csv_and_the_bag_hold_every_frame_of_the_grasp_with_its_stamp(origin
     assert header[0] == 'time_s' and len(rows) == GRASP_FRAMES
     csv_time_s = np.array([float(row.split(',')[0]) for row in rows])
     with AnyReader([original.bag_path]) as reader:
-        stamps = [reader.deserialize(data, conn.msgtype).header.stamp
-                  for conn, _, data in reader.messages()]
+        records = [(reader.deserialize(data, conn.msgtype).header.stamp, log_time_ns)
+                   for conn, log_time_ns, data in reader.messages()]
+    stamps = [stamp for stamp, _ in records]
     assert len(stamps) == GRASP_FRAMES
+    # The recorder's receive times are simulation times too: the 5 s grasp spans ~5 s of bag
+    # time (a frame logged before the recorder's clock ran would sit at 0, seconds early).
+    log_time_s = np.array([log_time_ns for _, log_time_ns in records]) * 1e-9
+    assert np.ptp(log_time_s) == pytest.approx(5.0, abs=0.2), log_time_s[:30]
     stamp_ns = np.array([s.sec * 1_000_000_000 + s.nanosec for s in stamps])
     # Both hold the glove's own sample times (the CSV from its first frame, in seconds).
     np.testing.assert_allclose(csv_time_s, (stamp_ns - stamp_ns[0]) * 1e-9, atol=1e-9)
