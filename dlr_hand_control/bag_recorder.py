@@ -9,6 +9,13 @@ SIGKILL loses at most the open chunk; ``dlr-hand bag-repair`` recovers the rest.
 
 SIGINT/SIGTERM finalise the bag (metadata.yaml with the counts) and print one summary line.
 
+With ``use_sim_time`` the receive time is the node's simulation time. Until the recorder's
+first ``/clock`` message that clock reads 0, and its ``/clock`` reader may well match after its
+other readers; so a message received before it gets, instead, its own time: the
+``header.stamp`` of a header-first message (a ``rosgraph_msgs/Clock`` carries its time in the
+same place), the first clock reading for other types (they wait in a buffer until then). A
+replay paced by bag time then plays them where they belong, not as a burst at bag time 0.
+
 Losses it can detect: QoS ``message_lost`` events of the subscriptions (the middleware dropped
 samples before they reached the recorder), messages it received but could not write (writer
 failure), and the largest receive gap per topic (reported, not counted as a loss: a publisher
@@ -58,6 +65,7 @@ from dlr_hand_control.bag import (
     MessageDefinitionSource,
     WriterOptions,
 )
+from dlr_hand_control.bag.restamp import read_stamp_ns
 from dlr_hand_control.ros_common import (
     ERROR,
     OK,
@@ -190,6 +198,15 @@ def import_message_type(msgtype: str) -> Any:
     package, _, name = msgtype.replace('/msg/', '/').partition('/')
     module = importlib.import_module(f'{package}.msg')
     return getattr(module, name)
+
+
+def carries_stamp(msg_class: Any) -> bool:
+    """Whether a message starts with a ``std_msgs/Header`` or a ``builtin_interfaces/Time``.
+
+    Both put ``sec``/``nanosec`` at bytes 4..12 of the CDR payload (``bag.restamp``).
+    """
+    fields = list(msg_class.get_fields_and_field_types().values())
+    return bool(fields) and fields[0] in ('std_msgs/Header', 'builtin_interfaces/Time')
 
 
 # -- writer thread ---------------------------------------------------------------------------
@@ -343,8 +360,9 @@ class BagRecorderNode(Node):
         self.finished = False
         self.exit_code = 0
         self._use_sim_time = bool(self.get_parameter('use_sim_time').value)
-        self._waiting_for_clock_since_ns: int | None = None
-        self._clock_warned_ns = 0
+        self._stamped: list[bool] = []  # per topic index: carries_stamp()
+        self._before_clock: list[tuple[int, bytes]] = []  # unstamped, before the first /clock
+        self._stamped_before_clock = 0
         steady = steady_clock()  # timers keep running while simulation time stands still
         self._discovery_timer = self.create_timer(self._discovery_period_s, self._discover,
                                                   clock=steady)
@@ -435,34 +453,7 @@ class BagRecorderNode(Node):
 
     # -- discovery -------------------------------------------------------------------------
 
-    def _clock_ready(self) -> bool:
-        """Whether receive times can be taken: always on wall time; on sim time once /clock ran.
-
-        Before its first /clock message a sim-time clock reads 0, and a message received then
-        would be logged at bag time 0, seconds before its neighbours: a paced replay would
-        publish a burst of such messages at once and then stall. The recorder subscribes to
-        nothing until the clock runs (a publisher that waits for subscribers waits for that).
-        """
-        if not self._use_sim_time or self.get_clock().now().nanoseconds > 0:
-            if self._waiting_for_clock_since_ns is not None:
-                self.get_logger().info('/clock is running; subscribing')
-                self._waiting_for_clock_since_ns = None
-            return True
-        now_ns = time.monotonic_ns()
-        if self._waiting_for_clock_since_ns is None:
-            self._waiting_for_clock_since_ns = now_ns
-            self._clock_warned_ns = now_ns
-            self.get_logger().info('use_sim_time: waiting for /clock before subscribing')
-        elif now_ns - self._clock_warned_ns >= 5_000_000_000:
-            self._clock_warned_ns = now_ns
-            waited_s = (now_ns - self._waiting_for_clock_since_ns) / 1e9
-            self.get_logger().warning(f'use_sim_time: no /clock for {waited_s:.0f} s; nothing '
-                                      'is recorded until a clock runs')
-        return False
-
     def _discover(self) -> None:
-        if not self._clock_ready():
-            return
         for topic, types in self.get_topic_names_and_types():
             if topic in self._topics or topic in self._skipped or not self.wanted(topic):
                 continue
@@ -489,6 +480,7 @@ class BagRecorderNode(Node):
         index = len(self._topics)
         entry = _Topic(index, topic, msgtype)
         self._received.append(0)
+        self._stamped.append(carries_stamp(msg_class))
         self._writer_thread.queue.put(('add', index, topic, msgtype,
                                        [to_bag_qos(p) for p in offered]))
         qos = subscription_qos(offered, self._depth)
@@ -516,8 +508,14 @@ class BagRecorderNode(Node):
             clock = self.get_clock()
 
             def on_message_sim(data: bytes) -> None:
-                put((index, clock.now().nanoseconds, data))
                 received[index] += 1
+                now_ns = clock.now().nanoseconds
+                if now_ns <= 0:
+                    self._before_first_clock(index, data)
+                    return
+                if self._before_clock:
+                    self._flush_before_clock(now_ns)
+                put((index, now_ns, data))
 
             return on_message_sim
         now_ns = time.time_ns
@@ -527,6 +525,37 @@ class BagRecorderNode(Node):
             received[index] += 1
 
         return on_message
+
+    def _before_first_clock(self, index: int, data: bytes) -> None:
+        """A message received while the sim clock still reads 0: its own stamp, or wait."""
+        if self._stamped[index]:
+            try:
+                stamp_ns = read_stamp_ns(data)
+            except BagError:
+                stamp_ns = 0
+            if stamp_ns > 0:
+                if self._stamped_before_clock == 0:
+                    self.get_logger().info(
+                        'use_sim_time: messages arrive before the first /clock; logging them '
+                        'at their header stamps')
+                self._stamped_before_clock += 1
+                self._writer_thread.queue.put((index, stamp_ns, data))
+                return
+        self._before_clock.append((index, data))
+
+    def _flush_before_clock(self, clock_ns: int) -> None:
+        """Write the messages that waited for a clock reading, at ``clock_ns``."""
+        pending, self._before_clock = self._before_clock, []
+        put = self._writer_thread.queue.put
+        for index, data in pending:
+            put((index, clock_ns, data))
+        if clock_ns > 0:
+            self.get_logger().info(f'use_sim_time: {len(pending)} message(s) without a stamp '
+                                   'from before the first /clock logged at '
+                                   f'{clock_ns / 1e9:.3f} s')
+        else:
+            self.get_logger().warning(f'use_sim_time: no /clock ever ran; {len(pending)} '
+                                      'message(s) without a stamp logged at time 0')
 
     def _on_message_lost(self, entry: _Topic, status: Any) -> None:
         change = int(status.total_count_change)
@@ -546,6 +575,10 @@ class BagRecorderNode(Node):
     # -- supervision -----------------------------------------------------------------------
 
     def _watch(self) -> None:
+        if self._before_clock:
+            now_ns = self.get_clock().now().nanoseconds
+            if now_ns > 0:
+                self._flush_before_clock(now_ns)
         thread = self._writer_thread
         if thread.error is not None and self.exit_code == 0:
             self.get_logger().error(f'writing the bag failed: {thread.error}; stopping')
@@ -590,6 +623,8 @@ class BagRecorderNode(Node):
     def on_shutdown(self) -> None:
         """Write the queued messages, finalise the bag and print the summary line."""
         thread = self._writer_thread
+        if self._before_clock:  # never lose them, even without any clock
+            self._flush_before_clock(max(self.get_clock().now().nanoseconds, 0))
         thread.stop()
         received = sum(self._received)
         written = sum(thread.written)

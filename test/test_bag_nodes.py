@@ -193,62 +193,76 @@ def test_sigkill_then_bag_repair_recovers_up_to_a_second_before(
         assert info.topics[topic].message_count == len(sequence)
 
 
-def test_recorder_on_sim_time_records_nothing_before_the_clock_runs(
+def test_recorder_on_sim_time_logs_messages_from_before_its_first_clock_at_their_time(
         ros_harness: RosHarness) -> None:
-    """Under use_sim_time a message received before /clock ran would get bag time 0.
+    """Under use_sim_time the recorder's clock reads 0 until its first /clock message.
 
-    The glove stream here starts before any clock, as when a recorder's /clock reader matches
-    later than its glove reader. Recorded at time 0, those frames would sit seconds before
-    their neighbours and a paced replay would burst them out, then stall (what happened to the
-    glove bag replay on a loaded machine). The recorder must subscribe only once the clock runs,
-    so every log time is a real simulation time, within the clock's span.
+    Here the glove stream (stamped on simulation time) and an unstamped topic start before
+    any clock, as when the recorder's /clock reader matches later than its other readers (on a
+    loaded machine 24 glove frames were logged at bag time 0, seconds before the rest; a paced
+    replay burst them out and stalled). Nothing may be lost, and every log time must be a
+    simulation time: a stamped message's own stamp, else the first clock reading.
     """
     from builtin_interfaces.msg import Time
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
+    from std_msgs.msg import Header, String
+
+    def stamp(ns: int) -> Time:
+        return Time(sec=ns // 10**9, nanosec=ns % 10**9)
 
     bag = ros_harness.tmp_path / 'sim'
     node = ros_harness.node
-    glove = node.create_publisher(JointState, '/glove/joint_states', 100)
-    clock = node.create_publisher(Clock, '/clock', 100)
-    frame = JointState(name=['a'], position=[0.0])
+    glove = node.create_publisher(JointState, '/glove/joint_states', 1000)
+    notes = node.create_publisher(String, '/hand/notes', 1000)
+    clock = node.create_publisher(Clock, '/clock', 1000)
     ros_harness.start_node('recorder', 'bag_recorder', *recorder_args(
-        bag, '-p', 'use_sim_time:=true', '-p', 'topics:=[/glove/joint_states]'))
-    sent_before_clock = 0
-    end = time.monotonic() + 3.0
-    while time.monotonic() < end:  # the glove runs at ~100 Hz, no clock yet
-        glove.publish(frame)
-        sent_before_clock += 1
+        bag, '-p', 'use_sim_time:=true', '-p', 'topics:=[/glove/joint_states,/hand/notes]'))
+    ros_harness.wait_for('the recorder on both topics', lambda: (
+        glove.get_subscription_count() >= 1 and notes.get_subscription_count() >= 1), 30.0)
+    ros_harness.spin(0.5)
+    sim_ns = 3_000_000_000  # the glove's simulation time; 0 is then never a real stamp
+    glove_stamps: list[int] = []
+    for _ in range(30):  # no clock yet: a glove at 100 Hz and unstamped notes
+        glove.publish(JointState(name=['a'], position=[0.0], header=Header(stamp=stamp(sim_ns))))
+        glove_stamps.append(sim_ns)
+        notes.publish(String(data='before'))
+        sim_ns += 10_000_000
         ros_harness.spin(0.01)
-    assert 'waiting for /clock before subscribing' in ros_harness.log('recorder')
-    assert 'recording /glove/joint_states' not in ros_harness.log('recorder')
-    sim_start_ns = 5_000_000_000  # simulation time starts at 5 s: 0 is then never a real stamp
-    clock_ns = sim_start_ns
-    frames_on_clock = 0
-    end = time.monotonic() + 4.0
-    while time.monotonic() < end:  # 1 ms of simulation time per ~1 ms wall
-        clock.publish(Clock(clock=Time(sec=clock_ns // 10**9, nanosec=clock_ns % 10**9)))
-        clock_ns += 1_000_000
-        if clock_ns % 10_000_000 == 0:
-            glove.publish(frame)
-            frames_on_clock += 1
+    first_clock_ns = sim_ns
+    end = time.monotonic() + 2.0
+    while time.monotonic() < end:  # the clock runs, 1 ms per ~1 ms wall
+        clock.publish(Clock(clock=stamp(sim_ns)))
+        if sim_ns % 10_000_000 == 0:
+            glove.publish(JointState(name=['a'], position=[0.0],
+                                     header=Header(stamp=stamp(sim_ns))))
+            glove_stamps.append(sim_ns)
+        sim_ns += 1_000_000
         ros_harness.spin(0.001)
     assert ros_harness.stop('recorder') == 0, ros_harness.log('recorder')
     log = ros_harness.log('recorder')
-    assert '/clock is running; subscribing' in log, log
-    log_times_ns = []
+    assert 'before the first /clock; logging them at their header stamps' in log, log
+    assert '30 message(s) without a stamp from before the first /clock logged at' in log, log
+    log_times: dict[str, list[int]] = {}
     with (bag / next(p.name for p in bag.glob('*.mcap'))).open('rb') as stream:
-        for _, _, message in make_reader(stream).iter_messages():
-            log_times_ns.append(message.log_time)
-    # The recorder subscribes on its next discovery (0.2 s) after the clock ran: the glove
-    # frames after that are recorded, each at a simulation time the clock published.
-    assert len(log_times_ns) >= frames_on_clock // 2, (len(log_times_ns), frames_on_clock)
-    assert min(log_times_ns) >= sim_start_ns, min(log_times_ns)
-    assert max(log_times_ns) <= clock_ns
-    assert log_times_ns == sorted(log_times_ns)
-    print(f'sim-time recorder: {sent_before_clock} frames before the clock unrecorded, '
-          f'{len(log_times_ns)} of {frames_on_clock} on the clock recorded, first at '
-          f'{min(log_times_ns) / 1e9:.3f} s sim time')
+        for _, channel, message in make_reader(stream).iter_messages():
+            log_times.setdefault(channel.topic, []).append(message.log_time)
+    # Nothing lost; the glove frames from before the clock at exactly their stamps; the rest
+    # at receive times on the clock (no later than 0.1 s of simulation time after their stamp,
+    # a generous bound for this loaded 2-core machine).
+    glove_log = log_times['/glove/joint_states']
+    assert len(glove_log) == len(glove_stamps)
+    assert glove_log[:30] == glove_stamps[:30]
+    delays_ns = np.array(glove_log[30:]) - np.array(glove_stamps[30:])
+    assert delays_ns.min() >= 0 and delays_ns.max() <= 100_000_000, delays_ns
+    # The unstamped notes waited for the first clock reading.
+    assert len(log_times['/hand/notes']) == 30
+    assert all(first_clock_ns <= t <= first_clock_ns + 100_000_000
+               for t in log_times['/hand/notes']), log_times['/hand/notes']
+    print(f'sim-time recorder: 30 glove frames before the clock at their stamps, '
+          f'{len(glove_log) - 30} after it within {delays_ns.max() / 1e6:.1f} ms of theirs; '
+          f'30 notes at {(log_times["/hand/notes"][0] - first_clock_ns) / 1e6:.1f} ms after '
+          'the first clock reading')
 
 
 def test_recorder_refuses_an_existing_or_unwritable_target(ros_harness: RosHarness) -> None:

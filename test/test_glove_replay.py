@@ -166,8 +166,8 @@ def test_the_csv_and_the_bag_hold_every_frame_of_the_grasp_with_its_stamp(origin
     stamp_ns = np.array([s.sec * 1_000_000_000 + s.nanosec for s in stamps])
     # Both hold the glove's own sample times (the CSV from its first frame, in seconds).
     np.testing.assert_allclose(csv_time_s, (stamp_ns - stamp_ns[0]) * 1e-9, atol=1e-9)
-    # 100 Hz on average; single frames move by the simulation steps a sim-time timer lags.
-    assert np.diff(csv_time_s).mean() == pytest.approx(0.01, abs=1e-4)
+    # 100 Hz: the glove samples on its own 10 ms grid, whenever its sim-time timer fires.
+    np.testing.assert_allclose(np.diff(csv_time_s), 0.01, atol=1e-9)
 
 
 def test_a_csv_replay_moves_the_hand_as_the_live_glove_did(original, tmp_path):
