@@ -53,9 +53,22 @@ class LoopSpec:
     priority: int = FIFO_PRIORITY  # SCHED_FIFO priority of hand_sim; 0: normal scheduling
     controller_priority: int = FIFO_PRIORITY  # of the controllers
     recorder: bool = True
+    #: SCHED_FIFO priority of bag_recorder, None: below the loop's when the whole loop runs
+    #: SCHED_FIFO (at normal priority beside it, the recorder starved and the loop's RELIABLE
+    #: histories filled), else normal.
+    recorder_priority: int | None = None
     glove: bool = False          # glove_publisher + glove_bridge drive the references
     lockstep: bool = False
     hands: int = 1               # 12 joints per hand, one hand_sim (hand_joint_names)
+
+    @property
+    def recorder_fifo(self) -> int:
+        """The recorder's SCHED_FIFO priority (0: normal scheduling)."""
+        if self.recorder_priority is not None:
+            return self.recorder_priority
+        if self.priority and self.controller_priority:
+            return max(1, min(self.priority, self.controller_priority) - 5)
+        return 0
 
     @property
     def label(self) -> str:
@@ -68,7 +81,8 @@ class LoopSpec:
                  f'controllers SCHED_FIFO {self.controller_priority}'
                  if self.controller_priority else 'controllers normal scheduling']
         if self.recorder:
-            parts.append('bag_recorder')
+            parts.append(f'bag_recorder SCHED_FIFO {self.recorder_fifo}' if self.recorder_fifo
+                         else 'bag_recorder')
         if self.glove:
             parts.append('glove')
         return ', '.join(parts)
@@ -100,8 +114,10 @@ class Loop:
             if bag_dir is None:
                 msg = 'a recorder needs a bag directory'
                 raise ValueError(msg)
-            recorder_args = ['--ros-args', '--params-file', str(CONFIG / 'bag_recorder.yaml'),
-                             '-p', f'output:={bag_dir}']
+            recorder_fifo = (['--realtime-priority', str(spec.recorder_fifo)]
+                             if spec.recorder_fifo else [])
+            recorder_args = [*recorder_fifo, '--ros-args', '--params-file',
+                             str(CONFIG / 'bag_recorder.yaml'), '-p', f'output:={bag_dir}']
             if spec.lockstep:
                 recorder_args += ['-p', 'use_sim_time:=true']
             suite.start_node('bag_recorder', 'bag_recorder', *recorder_args)

@@ -71,8 +71,10 @@ from dlr_hand_control.ros_common import (
     OK,
     WARN,
     DiagnosticsPublisher,
+    add_realtime_priority_argument,
     diagnostic_status,
     rcl_init_error_text,
+    set_realtime_priority,
     steady_clock,
     strip_ros_args,
     undeclared_parameters,
@@ -698,7 +700,7 @@ def run_events_node(make_node: Callable[[], Node], args: Sequence[str] | None = 
 
 def build_parser() -> argparse.ArgumentParser:
     """``bag_recorder --help``; everything else comes as ROS parameters."""
-    return argparse.ArgumentParser(
+    parser = argparse.ArgumentParser(
         prog=NODE_NAME,
         description=('Record topics into a rosbag2 bag (MCAP, zstd chunks) without '
                      'deserialising them. Configure with ROS parameters: '
@@ -710,12 +712,19 @@ def build_parser() -> argparse.ArgumentParser:
                 'SIGINT/SIGTERM finalise the bag; after a SIGKILL run `dlr-hand bag-repair`. '
                 'Exit codes: 0 done, 1 write failure, 2 bad parameter or target.'),
     )
+    add_realtime_priority_argument(
+        parser, "beside a SCHED_FIFO control loop, a priority below the loop's keeps the "
+        "recorder from starving (and the loop's RELIABLE histories from filling)")
+    return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``bag_recorder``."""
     argv = list(sys.argv if argv is None else argv)
-    build_parser().parse_args(strip_ros_args(argv)[1:])
+    options = build_parser().parse_args(strip_ros_args(argv)[1:])
+    note = set_realtime_priority(NODE_NAME, options.realtime_priority)
+    if note:
+        print(note, file=sys.stderr, flush=True)
     return run_events_node(BagRecorderNode, argv)
 
 

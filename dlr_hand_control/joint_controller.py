@@ -1,6 +1,7 @@
 """``joint_controller``: the parallel torque/position controller for a set of joints, as a node.
 
-Thin wrapper around :class:`~dlr_hand_control.control.controller.ParallelController`. One
+Thin wrapper around :class:`~dlr_hand_control.control.controller.ParallelController` (run
+through its compiled twin, :mod:`dlr_hand_control.control.compiled`, by default). One
 control cycle per hand state: when ``/hand/joint_states`` and ``/hand/motor_states`` of the
 same stamp have arrived, it starts the references that are due, samples the quintic reference,
 steps the controller and publishes ``/hand/motor_current_command`` (stamped with the state it
@@ -16,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import signal
 import sys
 import time
@@ -40,8 +40,9 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from dlr_hand_control.control.compiled import CompiledController, make_controller
 from dlr_hand_control.control.config import config_from_parameters
-from dlr_hand_control.control.controller import ControllerInput, ParallelController
+from dlr_hand_control.control.controller import ControllerInput
 from dlr_hand_control.control.observer import ControlMode
 from dlr_hand_control.control.reference import (
     MIN_DURATION_S,
@@ -84,8 +85,10 @@ from dlr_hand_control.ros_common import (
     WARN,
     DiagnosticsPublisher,
     RateCounter,
+    add_realtime_priority_argument,
     diagnostic_status,
     rcl_init_error_text,
+    set_realtime_priority,
     stamp_to_ns,
     steady_clock,
     strip_ros_args,
@@ -102,10 +105,10 @@ if TYPE_CHECKING:
 NS_PER_S = 1_000_000_000
 #: The node's own parameters (not controller settings).
 NODE_KEYS = ('joints', 'state_timeout', 'stop_ramp_time', 'nominal_period',
-             'enforce_reference_bounds')
+             'enforce_reference_bounds', 'engine')
 #: Parameters every rclpy node has; they are not controller settings.
 ROS_BUILTIN_KEYS = ('use_sim_time', 'start_type_description_service')
-_FIXED_KEYS = ('joints', 'nominal_period')
+_FIXED_KEYS = ('joints', 'nominal_period', 'engine')
 
 
 class Activity(IntEnum):
@@ -145,7 +148,13 @@ class JointControllerNode(Node):
         self._enforce_bounds = bool(self._param('enforce_reference_bounds'))
         controller_config = config_from_parameters(self._controller_parameters(),
                                                    self._joints)
-        self._controller = ParallelController(controller_config)
+        self._engine = str(self._param('engine'))
+        try:
+            self._controller = make_controller(controller_config, self._engine)
+        except ValueError as err:
+            msg = f'parameter engine: {err}'
+            raise ConfigError(msg) from err
+        self._warm_up()
         self._index = NameIndex(self._joints)
         self._limits = joint_limits_rad(self._joints)
         self._read_reference_bounds()
@@ -198,7 +207,8 @@ class JointControllerNode(Node):
             f'K_d={joint.impedance.k_d_nm_per_rad:g} N·m/rad, '
             f'tau_th={joint.observer.torque_threshold_nm * 1e3:g} N·mm, '
             f'current limit {joint.current_limit_a:g} A, '
-            f'reference bounds {"enforced" if self._enforce_bounds else "not enforced"}')
+            f'reference bounds {"enforced" if self._enforce_bounds else "not enforced"}, '
+            f'{self._engine_label()} control law')
 
     # --- parameters -----------------------------------------------------------------------
 
@@ -211,6 +221,8 @@ class JointControllerNode(Node):
             ('nominal_period', 0.001, 's, the control period assumed for the first cycle'),
             ('enforce_reference_bounds', True, 'stretch reference segments that would exceed '
              'reference_bounds.* (speed, acceleration, jerk of the SMC design)'),
+            ('engine', 'auto', 'control law code: compiled (numba kernel, same results, ~20x '
+             'cheaper per cycle), reference (numpy), or auto (compiled when numba is there)'),
         )
         for name, default, description in node_defaults:
             if not self.has_parameter(name):
@@ -277,7 +289,8 @@ class JointControllerNode(Node):
                 self._controller, self._state = self._controller.with_config(config,
                                                                              self._state)
             else:
-                self._controller = ParallelController(config)
+                self._controller = make_controller(config, self._engine)
+                self._warm_up()
             bounds = config.joints[0].reference_bounds
             self._max_velocity = bounds.velocity_rad_s
             self._max_acceleration = bounds.acceleration_rad_s2
@@ -619,6 +632,18 @@ class JointControllerNode(Node):
             f'{self._counts["references_started"]} references started, {rejected} messages '
             'rejected)')
 
+    def _warm_up(self) -> None:
+        """Load the compiled kernel now, not in the first control cycle."""
+        if isinstance(self._controller, CompiledController):
+            seconds = self._controller.warm_up()
+            if seconds > 0.5:
+                self.get_logger().info(f'compiled the control law kernel in {seconds:.1f} s '
+                                       '(once per install; cached for the next start)')
+
+    def _engine_label(self) -> str:
+        return ('compiled' if isinstance(self._controller, CompiledController)
+                else 'reference (numpy)')
+
     def _roll_rates(self) -> None:
         self._cycles.roll()
 
@@ -636,7 +661,10 @@ class JointControllerNode(Node):
             ('state_gaps', self._counts['state_gaps']),
             ('activity', self._activity.name.lower()),
             ('pending_references', len(self._schedule)),
+            ('engine', self._engine_label()),
         ]
+        if isinstance(self._controller, CompiledController):
+            values.append(('reference_cycles', self._controller.reference_cycles))
         values.extend((key, self._counts[key]) for key in (
             'references_started', 'late_references', 'stretched_references', 'repeated_states',
             'rejected_parameter_changes'))
@@ -736,18 +764,12 @@ def main(args: Sequence[str] | None = None) -> int:
         epilog=('ROS arguments: --ros-args --params-file config/joint_controller.yaml '
                 '-r __node:=index_controller -p "joints:=[index_abd,index_mcp,index_pip]"'),
     )
-    parser.add_argument('--realtime-priority', type=int, default=0, metavar='N',
-                        help='run under SCHED_FIFO with priority N (1-99; needs root or '
-                             'CAP_SYS_NICE, else a warning and normal scheduling): keeps the '
-                             'controller answering on time on a loaded machine. Default 0')
+    add_realtime_priority_argument(
+        parser, 'keeps the controller answering on time on a loaded machine')
     options = parser.parse_args(strip_ros_args(argv[1:]))
-    if options.realtime_priority > 0:
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO,
-                                  os.sched_param(min(options.realtime_priority, 99)))
-        except (OSError, AttributeError) as err:
-            print(f'joint_controller: cannot use SCHED_FIFO priority {options.realtime_priority}'
-                  f' ({err}); normal scheduling', file=sys.stderr, flush=True)
+    note = set_realtime_priority('joint_controller', options.realtime_priority)
+    if note.startswith('joint_controller: cannot'):
+        print(note, file=sys.stderr, flush=True)
     return _spin_until_signal(argv)
 
 

@@ -18,6 +18,7 @@ QoS, chosen on purpose (see docs/interfaces.md):
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import time
@@ -275,6 +276,29 @@ def _spin_events(executor: Any, node: Node) -> None:
 
 def _raise_keyboard_interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
+
+
+def add_realtime_priority_argument(parser: Any, what: str) -> None:
+    """Add ``--realtime-priority N`` to a node's parser (see :func:`set_realtime_priority`)."""
+    parser.add_argument('--realtime-priority', type=int, default=0, metavar='N',
+                        help='run under SCHED_FIFO with priority N (1-99; needs root or '
+                             'CAP_SYS_NICE, else a warning and normal scheduling): ' + what
+                             + '. Default 0: normal scheduling')
+
+
+def set_realtime_priority(program: str, priority: int) -> str:
+    """Switch this process to SCHED_FIFO ``priority``; a line saying what happened ('' for 0).
+
+    Call it first thing in ``main``: threads started later (DDS, writers) inherit the policy,
+    threads started before do not.
+    """
+    if priority <= 0:
+        return ''
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(min(priority, 99)))
+    except (OSError, AttributeError) as err:
+        return f'{program}: cannot use SCHED_FIFO priority {priority} ({err}); normal scheduling'
+    return f'{program}: SCHED_FIFO priority {priority}'
 
 
 def strip_ros_args(argv: Sequence[str]) -> list[str]:

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import struct
 import sys
 import time
@@ -43,13 +42,16 @@ from dlr_hand_control.ros_common import (
     WARN,
     DiagnosticsPublisher,
     RateCounter,
+    add_realtime_priority_argument,
     diagnostic_status,
     run_node,
+    set_realtime_priority,
     steady_clock,
     strip_ros_args,
 )
 from dlr_hand_sim.errors import ConfigError
 from dlr_hand_sim.plant import PARAM_SPECS, EnvironmentParams, HandPlant, build_plant_params
+from dlr_hand_sim.plant.compiled import CompiledPlant, make_plant
 from dlr_hand_sim.plant.joints import DIP_DRIVERS, DIP_NAMES, JOINT_NAMES
 from dlr_hand_sim.sim_core import (
     CdrLayout,
@@ -121,7 +123,7 @@ class HandSimNode(Node):
         except ConfigError as err:
             msg = f'{self.get_name()}: plant parameters: {err}'
             raise ConfigError(msg) from err
-        self._plant = HandPlant(params)
+        self._plant = self._make_plant(HandPlant(params))
         self._plant_flat = plant_flat
         self._lockstep = config.sim_mode is SimMode.LOCKSTEP
         if self._lockstep:
@@ -170,6 +172,25 @@ class HandSimNode(Node):
             self._timer = self.create_timer(config.period_s, self._on_step_timer,
                                             clock=self._steady)
         self._log_start()
+
+    def _make_plant(self, plant: HandPlant) -> HandPlant | CompiledPlant:
+        """The plant per ``engine``: compiled kernels where they can run, loaded now."""
+        try:
+            chosen, reason = make_plant(plant, self._config.engine)
+        except ValueError as err:
+            msg = f'{self.get_name()}: parameter engine: {err}'
+            raise ConfigError(msg) from err
+        if isinstance(chosen, CompiledPlant):
+            seconds = chosen.warm_up()
+            if seconds > 0.5:
+                self.get_logger().info(f'compiled the plant kernels in {seconds:.1f} s (once '
+                                       'per install; cached for the next start)')
+        elif self._config.engine == 'auto':
+            self.get_logger().info(f'reference (numpy) plant: {reason}')
+        return chosen
+
+    def _engine_label(self) -> str:
+        return 'compiled' if isinstance(self._plant, CompiledPlant) else 'reference (numpy)'
 
     # ----------------------------------------------------------------------------- parameters
     def _declare_parameters(self) -> tuple[SimConfig, dict[str, object]]:
@@ -426,7 +447,7 @@ class HandSimNode(Node):
         timeout_ns = config.lockstep_timeout_ns if self._lockstep else config.command_timeout_ns
         self.get_logger().info(
             f'{len(config.joint_names)} joints, {mode}, command timeout {timeout_ns / 1e6:g} ms, '
-            f'{self._plant.params.substeps} substeps; obstacles: '
+            f'{self._plant.params.substeps} substeps, {self._engine_label()} plant; obstacles: '
             f'{", ".join(obstacles) if obstacles else "none"}')
 
     def _log_reject(self, reason: RejectReason, msg: DecodedJointState | None, now_ns: int,
@@ -500,6 +521,7 @@ class HandSimNode(Node):
         sim_time_s = self._state.time_ns / 1e9
         values: list[tuple[str, Any]] = [
             ('sim_mode', config.sim_mode.label),
+            ('engine', self._engine_label()),
             ('step_rate_hz', rate_hz),
             ('target_rate_hz', config.publish_rate_hz),
             ('real_time_factor', rate_hz * config.period_s),
@@ -658,29 +680,15 @@ def build_arg_parser() -> argparse.ArgumentParser:
     parser.add_argument('--executor', choices=('events', 'single'), default='events',
                         help='rclpy executor: the experimental EventsExecutor (default, lower '
                              'overhead per callback) or the SingleThreadedExecutor')
-    parser.add_argument('--realtime-priority', type=int, default=0, metavar='N',
-                        help='run under SCHED_FIFO with priority N (1-99; needs root or '
-                             'CAP_SYS_NICE, else a warning): keeps the 1 kHz timer on time on a '
-                             'loaded machine. Default 0: normal scheduling')
+    add_realtime_priority_argument(parser, 'keeps the 1 kHz timer on time on a loaded machine')
     return parser
-
-
-def set_realtime_priority(priority: int) -> str:
-    """Switch this process to SCHED_FIFO ``priority`` (before threads start); what happened."""
-    if priority <= 0:
-        return ''
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(min(priority, 99)))
-    except (PermissionError, OSError, AttributeError) as err:
-        return f'hand_sim: cannot use SCHED_FIFO priority {priority} ({err}); normal scheduling'
-    return f'hand_sim: SCHED_FIFO priority {priority}'
 
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of the ``hand_sim`` executable."""
     argv = list(sys.argv if args is None else args)
     options = build_arg_parser().parse_args(strip_ros_args(argv)[1:])
-    note = set_realtime_priority(options.realtime_priority)
+    note = set_realtime_priority(NODE_NAME, options.realtime_priority)
     if note:
         print(note, file=sys.stderr, flush=True)
     return run_node(HandSimNode, argv, events_executor=options.executor == 'events')

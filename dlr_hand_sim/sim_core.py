@@ -95,6 +95,10 @@ class NodeParam:
     read_only: bool = True
 
 
+#: Values of the ``engine`` parameter (dlr_hand_sim.plant.compiled.make_plant).
+ENGINES = ('auto', 'compiled', 'reference')
+
+
 def node_params(joint_names: Sequence[str] = JOINT_NAMES) -> tuple[NodeParam, ...]:
     """The node's top-level parameters (``plant.*`` come from the plant's PARAM_SPECS)."""
     names = list(joint_names)
@@ -124,6 +128,9 @@ def node_params(joint_names: Sequence[str] = JOINT_NAMES) -> tuple[NodeParam, ..
                   'for this long, so late joiners can answer; (0, 60]'),
         NodeParam('diagnostics_rate', 2.0, 'Hz', '/diagnostics publish rate (wall time); '
                   '(0, 100]'),
+        NodeParam('engine', 'auto', 'auto|compiled|reference',
+                  'plant code: compiled (numba kernels, same results, ~10x cheaper per '
+                  'period), reference (numpy), auto (compiled where it can run)'),
     )
 
 
@@ -140,6 +147,7 @@ class SimConfig:
     lockstep_timeout_ns: int = NS_PER_S
     republish_period_ns: int = NS_PER_S // 2
     diagnostics_rate_hz: float = 2.0
+    engine: str = 'auto'
 
     @property
     def period_ns(self) -> int:
@@ -244,7 +252,15 @@ def sim_config_from_parameters(values: Mapping[str, object]) -> SimConfig:
             60.0, 's')),
         diagnostics_rate_hz=_number('diagnostics_rate', values.get('diagnostics_rate', 2.0),
                                     0.0, 100.0, 'Hz'),
+        engine=_engine(values.get('engine', 'auto')),
     )
+
+
+def _engine(value: object) -> str:
+    if value not in ENGINES:
+        msg = f"parameter 'engine' must be one of {', '.join(ENGINES)} (got {value!r})"
+        raise ConfigError(msg)
+    return str(value)
 
 
 class CommandTable:
