@@ -10,6 +10,7 @@ reference controller's own, with the kernel taking over again afterwards.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -45,7 +46,11 @@ def assert_identical(expected: Any, got: Any, what: str) -> None:
         return
     expected, got = np.asarray(expected), np.asarray(got)
     assert expected.dtype == got.dtype, what
-    np.testing.assert_array_equal(got, expected, err_msg=what, strict=True)
+    # Bit for bit: equal values (NaN where NaN) and equal signs of zeros.
+    if not (np.array_equal(got, expected, equal_nan=True)
+            and np.array_equal(np.signbit(got), np.signbit(expected))):
+        np.testing.assert_array_equal(got, expected, err_msg=what, strict=True)
+        pytest.fail(f'{what}: the sign of a zero differs')
 
 
 def measurement_of(plant_measurement: Any) -> ControllerInput:
@@ -56,10 +61,14 @@ def measurement_of(plant_measurement: Any) -> ControllerInput:
                            plant_measurement.joint_torque_nm)
 
 
-@pytest.mark.parametrize('name', ['fig7b', 'fig7c', 'fig7d'])
-def test_the_fig7_runs_are_identical_through_the_runner(name: str) -> None:
+@pytest.mark.parametrize(('name', 'duration_s'), [
+    ('fig7b', 1.6),   # as test_fast_loop.py: every phase of each experiment, within budget
+    ('fig7c', 2.5),
+    ('fig7d', 2.0),
+])
+def test_the_fig7_runs_are_identical_through_the_runner(name: str, duration_s: float) -> None:
     """The reference runner's loop with CompiledController recorded as with the reference."""
-    scenario = build_scenario(name)
+    scenario = dataclasses.replace(build_scenario(name), duration_s=duration_s)
     reference = run_scenario(scenario, engine='reference')
     controllers: list[CompiledController] = []
 

@@ -32,9 +32,10 @@ def assert_same(expected: Any, got: Any, what: str, atol: float = 0.0) -> None:
         if isinstance(want, np.ndarray):
             assert want.dtype == have.dtype and want.shape == have.shape, field.name
             if atol and want.dtype == np.float64:
-                np.testing.assert_allclose(have, want, rtol=0.0, atol=atol,
-                                           err_msg=f'{what}.{field.name}')
-            else:
+                if not np.allclose(have, want, rtol=0.0, atol=atol):
+                    np.testing.assert_allclose(have, want, rtol=0.0, atol=atol,
+                                               err_msg=f'{what}.{field.name}')
+            elif not np.array_equal(have, want):
                 np.testing.assert_array_equal(have, want, err_msg=f'{what}.{field.name}')
         else:
             assert want == have, f'{what}.{field.name}'
