@@ -60,6 +60,7 @@ class LoopSpec:
     glove: bool = False          # glove_publisher + glove_bridge drive the references
     lockstep: bool = False
     hands: int = 1               # 12 joints per hand, one hand_sim (hand_joint_names)
+    engine: str = 'compiled'     # hand_sim's and the controllers' `engine` parameter
 
     @property
     def recorder_fifo(self) -> int:
@@ -73,7 +74,7 @@ class LoopSpec:
     @property
     def label(self) -> str:
         """Short text for progress lines and tables."""
-        parts = ['lockstep' if self.lockstep else 'realtime',
+        parts = ['lockstep' if self.lockstep else 'realtime', f'{self.engine} engine',
                  f'{12 * self.hands} joints',
                  '1 controller' if self.controllers == 'one' else 'controller per finger',
                  f'hand_sim SCHED_FIFO {self.priority}' if self.priority
@@ -122,7 +123,8 @@ class Loop:
                 recorder_args += ['-p', 'use_sim_time:=true']
             suite.start_node('bag_recorder', 'bag_recorder', *recorder_args)
         joints = hand_joint_names(spec.hands)
-        sim_args = [*fifo, '--ros-args', '--params-file', str(CONFIG / 'hand_sim.yaml')]
+        sim_args = [*fifo, '--ros-args', '--params-file', str(CONFIG / 'hand_sim.yaml'),
+                    '-p', f'engine:={spec.engine}']
         if spec.hands > 1:
             sim_args += ['-p', f'joints:=[{",".join(joints)}]',
                          '-p', f'initial_positions:=[{",".join(["0.0"] * len(joints))}]']
@@ -143,7 +145,7 @@ class Loop:
                            if spec.controller_priority else [])
         for name, names in groups:
             args = [*controller_fifo, '--ros-args', '--params-file',
-                    str(CONFIG / 'joint_controller.yaml')]
+                    str(CONFIG / 'joint_controller.yaml'), '-p', f'engine:={spec.engine}']
             if name != 'joint_controller':
                 args += ['-r', f'__node:={name}']
             if list(names) != list(JOINT_NAMES):

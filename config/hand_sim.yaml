@@ -17,7 +17,7 @@ hand_sim:
     lockstep_timeout: 1.0  # [s wall] lockstep watchdog: a silent joint leaves the command set, 0 A (runtime)
     lockstep_republish_period: 0.5  # [s wall] lockstep: re-publish the latest state when no step happened for this long
     diagnostics_rate: 2.0  # [Hz] /diagnostics (wall time)
-    engine: auto  # [auto|compiled|reference] plant code: numba kernels (same results, ~10x cheaper per period) or numpy
+    engine: reference  # [reference|compiled|auto] plant code: numpy, or the numba kernels (same results, ~10x cheaper per period; opt-in, docs/benchmarks.md)
     plant:
       substeps: 2  # [1] chosen: 0.5 ms substeps at 1 kHz, see docs/model.md
       motor:

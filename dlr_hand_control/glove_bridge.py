@@ -52,6 +52,7 @@ from dlr_hand_control.glove.mapping import (
 )
 from dlr_hand_control.glove.profile import DEFAULT_PROFILE, load_profile, resolve_config_path
 from dlr_hand_control.glove.stats import LatencyWindow
+from dlr_hand_control.joint_state_cdr import CdrError, JointStateDecoder
 from dlr_hand_control.ros_common import (
     CONTROL_SUB_QOS,
     ERROR,
@@ -307,6 +308,8 @@ class GloveBridgeNode(Node):
         self._joint_index = {name: index for index, name in enumerate(JOINT_NAMES)}
         self._hand_seen = np.zeros(len(JOINT_NAMES), dtype=bool)
         self._hand_positions = np.zeros(len(JOINT_NAMES))
+        self._hand_names: tuple[str, ...] = ()
+        self._hand_columns = (np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp))
         # The glove timeout runs on the node's clock under use_sim_time (a lockstep hand that a
         # loaded machine slows down must not see a glove "lost" in wall time), else on the steady
         # clock, which no wall-clock adjustment can move.
@@ -328,8 +331,13 @@ class GloveBridgeNode(Node):
                                                    STATE_QOS)
         self._hand_sub = None
         if static['start_from_hand_state']:
+            # Raw, read by the CDR decoder: 1 kHz of rclpy message conversions and a Python
+            # loop over 16 names cost the bridge a fifth of a core, beside a lockstep loop
+            # that already takes the rest (the glove path then fell behind in sim time).
+            self._hand_decoder = JointStateDecoder()
             self._hand_sub = self.create_subscription(JointState, HAND_STATE_TOPIC,
-                                                      self._on_hand_state, CONTROL_SUB_QOS)
+                                                      self._on_hand_state, CONTROL_SUB_QOS,
+                                                      raw=True)
         watchdog_s = min(0.02, config.glove_timeout_s / 4.0)
         self._watchdog = self.create_timer(watchdog_s, self._on_watchdog,
                                            clock=self._timeout_clock)
@@ -381,13 +389,23 @@ class GloveBridgeNode(Node):
             self.destroy_subscription(self._hand_sub)
             self._hand_sub = None
 
-    def _on_hand_state(self, msg: JointState) -> None:
-        for name, position in zip(msg.name, msg.position, strict=False):
-            index = self._joint_index.get(name)
-            if index is not None and np.isfinite(position):
-                self._hand_positions[index] = position
-                self._hand_seen[index] = True
-        if np.all(self._hand_seen):
+    def _on_hand_state(self, blob: bytes) -> None:
+        try:
+            msg = self._hand_decoder.decode(blob)
+        except CdrError:
+            return  # not the bridge's to judge: hand_sim's state is for the controllers
+        if msg.names != self._hand_names:
+            self._hand_names = msg.names
+            pairs = [(i, self._joint_index[name]) for i, name in enumerate(msg.names)
+                     if name in self._joint_index and i < msg.position.size]
+            self._hand_columns = (np.array([i for i, _ in pairs], dtype=np.intp),
+                                  np.array([j for _, j in pairs], dtype=np.intp))
+        source, target = self._hand_columns
+        values = msg.position[source]
+        finite = np.isfinite(values)
+        self._hand_positions[target[finite]] = values[finite]
+        self._hand_seen[target[finite]] = True
+        if self._hand_seen.all():
             self.core.set_hand_state(self._hand_positions)
 
     def _on_watchdog(self) -> None:

@@ -1,7 +1,7 @@
 """``joint_controller``: the parallel torque/position controller for a set of joints, as a node.
 
-Thin wrapper around :class:`~dlr_hand_control.control.controller.ParallelController` (run
-through its compiled twin, :mod:`dlr_hand_control.control.compiled`, by default). One
+Thin wrapper around :class:`~dlr_hand_control.control.controller.ParallelController` (or,
+with ``engine:=compiled``, its compiled twin :mod:`dlr_hand_control.control.compiled`). One
 control cycle per hand state: when ``/hand/joint_states`` and ``/hand/motor_states`` of the
 same stamp have arrived, it starts the references that are due, samples the quintic reference,
 steps the controller and publishes ``/hand/motor_current_command`` (stamped with the state it
@@ -221,8 +221,9 @@ class JointControllerNode(Node):
             ('nominal_period', 0.001, 's, the control period assumed for the first cycle'),
             ('enforce_reference_bounds', True, 'stretch reference segments that would exceed '
              'reference_bounds.* (speed, acceleration, jerk of the SMC design)'),
-            ('engine', 'auto', 'control law code: compiled (numba kernel, same results, ~20x '
-             'cheaper per cycle), reference (numpy), or auto (compiled when numba is there)'),
+            ('engine', 'reference', 'control law code: reference (numpy, the default), compiled '
+             '(numba kernel, same results, ~10x cheaper per cycle; opt-in, see '
+             'docs/benchmarks.md), or auto (compiled when numba is there)'),
         )
         for name, default, description in node_defaults:
             if not self.has_parameter(name):

@@ -48,8 +48,6 @@ if TYPE_CHECKING:
 
     from diagnostic_msgs.msg import DiagnosticStatus
 
-    from dlr_hand_control.glove.source import GloveSample
-
 NODE_NAME = 'glove_publisher'
 GLOVE_TOPIC = '/glove/joint_states'
 PHASE_TOPIC = '/glove/phase'
@@ -59,9 +57,6 @@ CSV_POLL_PERIOD_S = 0.001
 #: After wait_for_subscribers is reached on this side, give the subscribers' side of the DDS
 #: match this long to complete, so that nobody misses the first frame [ns].
 MATCH_GRACE_NS = 100_000_000
-#: A built-in motion owes at most this much of its frames after a late timer callback [ns];
-#: further behind (a stalled process), it skips to the present instead of sending old frames.
-MAX_CATCH_UP_NS = 100_000_000
 
 DEFAULTS: dict[str, Any] = {
     'profile_file': DEFAULT_PROFILE,
@@ -153,12 +148,6 @@ class GlovePublisherNode(Node):
         self._matched_ns: int | None = None
         self._phase = ''
         self._frames = RateCounter()
-        # A built-in motion is sampled on the glove's own period grid (k / rate_hz after the
-        # start), as a real glove samples, not at the timer's callback times: a late
-        # callback (sim-time timers fire on the first clock tick after their time) sends the
-        # frames it owes with their grid stamps, so a motion has the same frames every run.
-        self._sample_period_ns = round(1e9 / rate_hz)
-        self._next_sample_ns = 0
         self._publisher = self.create_publisher(JointState, GLOVE_TOPIC, STATE_QOS)
         self._phase_publisher = self.create_publisher(String, PHASE_TOPIC, LATCHED_QOS)
         if self._motion_source is not None and self._motion_source.motion == (
@@ -190,7 +179,7 @@ class GlovePublisherNode(Node):
             self._start_ns = now_ns
             self.get_logger().info('publishing')
         t_ns = now_ns - self._start_ns
-        for sample in self._due_samples(t_ns):
+        for sample in self.source.poll(t_ns):
             msg = JointState()
             msg.header.stamp = ns_to_stamp(self._start_ns + sample.t_ns)
             msg.header.frame_id = self._frame_id
@@ -200,39 +189,11 @@ class GlovePublisherNode(Node):
             self._frames.tick()
             if sample.phase and sample.phase != self._phase:
                 self._set_phase(sample.phase, sample.t_ns)
-        if self._finished(t_ns) and self._exit_when_done:
+        if self.source.finished(t_ns) and self._exit_when_done:
             self.get_logger().info(f'done after {t_ns * 1e-9:.2f} s ({self._frames.total} '
                                    'frames); exiting')
             self._timer.cancel()
             self.context.try_shutdown()
-
-    def _due_samples(self, t_ns: int) -> list[GloveSample]:
-        """The frames due by ``t_ns`` [ns since the start]: CSV rows, or motion grid points."""
-        if self._motion_source is None:
-            return self.source.poll(t_ns)
-        samples: list[GloveSample] = []
-        behind_ns = t_ns - self._next_sample_ns
-        if behind_ns > MAX_CATCH_UP_NS:  # a stalled process: no burst of stale frames
-            skipped = behind_ns // self._sample_period_ns
-            self._next_sample_ns += skipped * self._sample_period_ns
-            self.get_logger().warning(f'{behind_ns / 1e6:.0f} ms behind the glove period: '
-                                      f'skipped {skipped} frame(s)', throttle_duration_sec=1.0)
-        # A finished motion goes on sending its final pose, unless the node exits when done.
-        while self._next_sample_ns <= t_ns and not (
-                self._exit_when_done and self._finished_motion()):
-            samples.extend(self._motion_source.poll(self._next_sample_ns))
-            self._next_sample_ns += self._sample_period_ns
-        return samples
-
-    def _finished_motion(self) -> bool:
-        """The last grid point sent was at or past the end of a non-looping motion."""
-        last_ns = self._next_sample_ns - self._sample_period_ns
-        return last_ns >= 0 and self.source.finished(last_ns)
-
-    def _finished(self, t_ns: int) -> bool:
-        if self._motion_source is None:
-            return self.source.finished(t_ns)
-        return self._finished_motion()
 
     def _set_phase(self, phase: str, t_ns: int) -> None:
         if phase == self._phase:

@@ -127,6 +127,14 @@ class Collector:
         return (len(times) - 1) / (times[-1] - times[0])
 
 
+def decoded_states(blobs: list[bytes]) -> list[Any]:
+    """JointState CDR bytes (a raw :meth:`RosHarness.collect`) as DecodedJointState tuples."""
+    from dlr_hand_control.joint_state_cdr import JointStateDecoder
+
+    decoder = JointStateDecoder()
+    return [decoder.decode(blob) for blob in blobs]
+
+
 class RosHarness:
     """Processes started for one test, and an in-process rclpy node that talks to them."""
 
@@ -192,10 +200,17 @@ class RosHarness:
         return '\n'.join(f'--- {name}\n{self.log(name)[-6000:]}' for name in self.processes)
 
     # -------------------------------------------------------------------------------- talking
-    def collect(self, topic: str, msg_type: Any, qos: QoSProfile = DEEP_QOS) -> Collector:
-        """Subscribe and keep every message of ``topic`` (until :meth:`forget`)."""
+    def collect(self, topic: str, msg_type: Any, qos: QoSProfile = DEEP_QOS, *,
+                raw: bool = False) -> Collector:
+        """Subscribe and keep every message of ``topic`` (until :meth:`forget`).
+
+        ``raw``: keep the CDR bytes (decode them afterwards, e.g. with
+        :func:`decoded_states`); for 1 kHz streams, whose rclpy conversion in this process
+        costs a third of a core that the nodes under test then lack.
+        """
         collector = Collector()
-        collector.subscription = self.node.create_subscription(msg_type, topic, collector, qos)
+        collector.subscription = self.node.create_subscription(msg_type, topic, collector, qos,
+                                                               raw=raw)
         return collector
 
     def forget(self, *collectors: Collector) -> None:

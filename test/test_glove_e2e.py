@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from ros_helpers import decoded_states
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
@@ -47,8 +48,9 @@ def _tracking(references, states, *, after_s: float) -> tuple[np.ndarray, np.nda
     order = list(references[0].joint_names)
     ref_pos = np.array([[m.points[0].positions[order.index(j)] for j in JOINT_NAMES]
                         for m in references])
-    state_t = np.array([_stamp_s(m) for m in states])
-    index = [list(states[0].name).index(j) for j in JOINT_NAMES]
+    states = decoded_states(states)
+    state_t = np.array([m.stamp_ns * 1e-9 for m in states])
+    index = [list(states[0].names).index(j) for j in JOINT_NAMES]
     joint_pos = np.array([[m.position[i] for i in index] for m in states])
     keep = (state_t >= ref_t[0] + after_s) & (state_t <= ref_t[-1])
     # The reference that was last published at or before each state (zero-order hold).
@@ -60,7 +62,7 @@ def _tracking(references, states, *, after_s: float) -> tuple[np.ndarray, np.nda
 def test_hand_follows_a_power_grasp_from_the_glove(ros_harness):
     harness = ros_harness
     references = harness.collect('/hand/reference', JointTrajectory)
-    states = harness.collect('/hand/joint_states', JointState)
+    states = harness.collect('/hand/joint_states', JointState, raw=True)
     _start_suite(harness, '-p', 'motion:=power_grasp', '-p', 'loop:=false')
     harness.wait_for('the glove grasp to play', lambda: bool(references.messages) and (
         _stamp_s(references.messages[-1]) - _stamp_s(references.messages[0])
