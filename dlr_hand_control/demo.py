@@ -145,7 +145,10 @@ def build_config(options: DemoOptions, bag: Path | None) -> BringupConfig:
         recorder_file = config_dir / 'bag_recorder.yaml'
         nodes.append(NodeSpec('bag_recorder', 'bag_recorder',
                               params_files=(recorder_file,) if recorder_file.exists() else (),
-                              parameters=(('output', str(bag)),)))
+                              # Each topic is subscribed on the discovery pass that first
+                              # sees its publisher; a short period keeps what a state topic
+                              # found after the glove started misses to a few steps.
+                              parameters=(('output', str(bag)), ('discovery_period_s', 0.1))))
     return BringupConfig(nodes=tuple(nodes), ros_domain_id=options.domain_id,
                          sim_mode='lockstep' if options.lockstep else 'realtime')
 

@@ -76,8 +76,11 @@ def test_demo_bag_holds_the_run(demo_run):
               for t in info['topics_with_message_count']}
     # 6 s of glove sequence at 1 kHz (hand time counts from the first glove frame; the bag
     # may also hold some idle steps from before it): one joint and one motor state per step,
-    # and four controllers answer each.
-    assert counts['/hand/joint_states'] >= 6000
+    # and four controllers answer each. The glove starts once the recorder listens to it, but
+    # the recorder subscribes each topic on the discovery pass (every 0.1 s in the demo) that
+    # first sees its publisher: a state topic found one or two passes later (a loaded CI
+    # machine: 218 steps) misses those steps.
+    assert counts['/hand/joint_states'] >= 6000 - 300
     # The recorder subscribes to each topic as it discovers it, so the two state streams may
     # start a step or two apart; from the later start on, every step is in both.
     assert abs(counts['/hand/motor_states'] - counts['/hand/joint_states']) <= 5
@@ -85,9 +88,9 @@ def test_demo_bag_holds_the_run(demo_run):
                                                                           '/hand/motor_states')
     start = max(min(joint_stamps), min(motor_stamps))
     assert ({t for t in joint_stamps if t >= start} == {t for t in motor_stamps if t >= start})
-    assert counts['/hand/motor_current_command'] >= 4 * 6000 * 0.98
+    assert counts['/hand/motor_current_command'] >= 4 * (6000 - 300) * 0.98
     assert counts['/glove/joint_states'] >= 6 * 100 * 0.9  # 100 Hz glove, sim time
-    assert counts['/hand/reference'] > 0 and counts['/clock'] >= 6000
+    assert counts['/hand/reference'] > 0 and counts['/clock'] >= 6000 - 300
     from mcap.reader import make_reader
 
     mcap_files = sorted(bag.glob('*.mcap'))
