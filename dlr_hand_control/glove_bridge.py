@@ -52,6 +52,7 @@ from dlr_hand_control.glove.mapping import (
 )
 from dlr_hand_control.glove.profile import DEFAULT_PROFILE, load_profile, resolve_config_path
 from dlr_hand_control.glove.stats import LatencyWindow
+from dlr_hand_control.joint_io import NameIndex, Rejected
 from dlr_hand_control.joint_state_cdr import CdrError, JointStateDecoder
 from dlr_hand_control.ros_common import (
     CONTROL_SUB_QOS,
@@ -305,11 +306,9 @@ class GloveBridgeNode(Node):
             raise GloveError(msg)
 
         self._joint_names = list(JOINT_NAMES)
-        self._joint_index = {name: index for index, name in enumerate(JOINT_NAMES)}
         self._hand_seen = np.zeros(len(JOINT_NAMES), dtype=bool)
         self._hand_positions = np.zeros(len(JOINT_NAMES))
-        self._hand_names: tuple[str, ...] = ()
-        self._hand_columns = (np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp))
+        self._hand_index = NameIndex(JOINT_NAMES)
         # The glove timeout runs on the node's clock under use_sim_time (a lockstep hand that a
         # loaded machine slows down must not see a glove "lost" in wall time), else on the steady
         # clock, which no wall-clock adjustment can move.
@@ -394,13 +393,12 @@ class GloveBridgeNode(Node):
             msg = self._hand_decoder.decode(blob)
         except CdrError:
             return  # not the bridge's to judge: hand_sim's state is for the controllers
-        if msg.names != self._hand_names:
-            self._hand_names = msg.names
-            pairs = [(i, self._joint_index[name]) for i, name in enumerate(msg.names)
-                     if name in self._joint_index and i < msg.position.size]
-            self._hand_columns = (np.array([i for i, _ in pairs], dtype=np.intp),
-                                  np.array([j for _, j in pairs], dtype=np.intp))
-        source, target = self._hand_columns
+        mapped = self._hand_index.map(msg.names)
+        if isinstance(mapped, Rejected):  # unknown or duplicate names: not a hand state
+            return
+        target, source = mapped
+        present = source < msg.position.size
+        target, source = target[present], source[present]
         values = msg.position[source]
         finite = np.isfinite(values)
         self._hand_positions[target[finite]] = values[finite]

@@ -769,7 +769,7 @@ def main(args: Sequence[str] | None = None) -> int:
         parser, 'keeps the controller answering on time on a loaded machine')
     options = parser.parse_args(strip_ros_args(argv[1:]))
     note = set_realtime_priority('joint_controller', options.realtime_priority)
-    if note.startswith('joint_controller: cannot'):
+    if note:
         print(note, file=sys.stderr, flush=True)
     return _spin_until_signal(argv)
 
