@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from dlr_hand_sim.errors import ConfigError
+from dlr_hand_sim.plant.compiled import ENGINES
 from dlr_hand_sim.plant.joints import JOINT_NAMES
 
 if TYPE_CHECKING:
@@ -93,10 +94,6 @@ class NodeParam:
     unit: str
     description: str
     read_only: bool = True
-
-
-#: Values of the ``engine`` parameter (dlr_hand_sim.plant.compiled.make_plant).
-ENGINES = ('auto', 'compiled', 'reference')
 
 
 def node_params(joint_names: Sequence[str] = JOINT_NAMES) -> tuple[NodeParam, ...]:

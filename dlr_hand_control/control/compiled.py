@@ -37,6 +37,7 @@ from dlr_hand_control.control.controller import (
     ParallelController,
 )
 from dlr_hand_control.control.observer import ObserverState
+from dlr_hand_sim.plant.compiled import check_engine
 from dlr_hand_sim.plant.fast import COMPILED
 
 if TYPE_CHECKING:
@@ -212,12 +213,10 @@ def make_controller(config: ControllerConfig, engine: str = 'auto'
     Raises:
         ValueError: an unknown engine, or ``compiled`` without numba.
     """
+    check_engine(engine)
     if engine == 'reference' or (engine == 'auto' and not COMPILED):
         return ParallelController(config)
-    if engine in ('auto', 'compiled'):
-        if not COMPILED:
-            msg = "engine 'compiled' needs numba, which is not installed"
-            raise ValueError(msg)
-        return CompiledController(config)
-    msg = f"engine must be 'auto', 'compiled' or 'reference' (got {engine!r})"
-    raise ValueError(msg)
+    if not COMPILED:
+        msg = "engine 'compiled' needs numba, which is not installed"
+        raise ValueError(msg)
+    return CompiledController(config)

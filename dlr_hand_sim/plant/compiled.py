@@ -32,6 +32,17 @@ if TYPE_CHECKING:
     from dlr_hand_sim.plant.params import FloatArray
 
 
+#: Values of the nodes' ``engine`` parameter (hand_sim's plant, joint_controller's law).
+ENGINES = ('auto', 'compiled', 'reference')
+
+
+def check_engine(engine: str) -> None:
+    """Raise ValueError unless ``engine`` is one of :data:`ENGINES`."""
+    if engine not in ENGINES:
+        msg = f"engine must be 'auto', 'compiled' or 'reference' (got {engine!r})"
+        raise ValueError(msg)
+
+
 class CompiledPlant:
     """A :class:`HandPlant` whose periods run in the compiled kernels; same results.
 
@@ -139,9 +150,7 @@ def make_plant(plant: HandPlant, engine: str = 'auto') -> tuple[HandPlant | Comp
     Raises:
         ValueError: an unknown engine, or ``compiled`` where it cannot run.
     """
-    if engine not in ('auto', 'compiled', 'reference'):
-        msg = f"engine must be 'auto', 'compiled' or 'reference' (got {engine!r})"
-        raise ValueError(msg)
+    check_engine(engine)
     if engine == 'reference':
         return plant, 'engine reference'
     reason = 'numba is not installed' if not fast.COMPILED else fast.supported(plant)
