@@ -176,6 +176,7 @@ class JointControllerNode(Node):
         self._stop_started_ns = 0
         self._stop_from_a = np.zeros(count)
         self._command_a = np.zeros(count)
+        self._cycle_stamp_ns = 0  # stamp of the state the cycle being computed answers
         self._rejected: Counter[str] = Counter()
         self._counts: Counter[str] = Counter()
         self._cycles = RateCounter()
@@ -421,14 +422,29 @@ class JointControllerNode(Node):
             self._start_due_references(stamp_ns, now_s)
         assert self._state is not None and self._trajectory is not None
         reference = self._reference(now_s)
-        command, self._state, self._status = self._controller.step(
-            self._state, measurement, reference, dt_s)
-        if self._activity is not Activity.ENABLED:
-            command = self._inactive_command(stamp_ns, command, now_s, measurement)
+        self._cycle_stamp_ns = stamp_ns
+        controller = self._controller
+        if self._activity is Activity.ENABLED and isinstance(controller, CompiledController):
+            # The command leaves before the kernel's rows become the state and status
+            # objects: that third of the cycle is off the state -> command latency.
+            command, self._state, self._status = controller.step(
+                self._state, measurement, reference, dt_s, on_command=self._send_command)
+        else:
+            command, self._state, self._status = controller.step(
+                self._state, measurement, reference, dt_s)
+            if self._activity is not Activity.ENABLED:
+                command = self._inactive_command(stamp_ns, command, now_s, measurement)
+            self._send_command(command)
         self._command_a = command
         self._cycles.tick()
-        self._fill_outputs(command)
-        self._publish(stamp_ns)
+        self._fill_state(command)
+        if self._status is not None:
+            self._state_pub.publish(self._state_out.serialized(stamp_ns))
+
+    def _send_command(self, command_a: np.ndarray) -> None:
+        """Publish this cycle's command (stamped with the state it answers)."""
+        self._command_out.effort[:] = command_a
+        self._command_pub.publish(self._command_out.serialized(self._cycle_stamp_ns))
 
     def _reference(self, now_s: float) -> JointReference:
         """The quintic sampled at ``now_s``; after every segment's end, the cached rest.
@@ -440,10 +456,14 @@ class JointControllerNode(Node):
         assert trajectory is not None
         if self._resting is not None and now_s >= self._resting[0]:
             return self._resting[1]
-        reference = evaluate(trajectory, now_s)
-        # The very comparison evaluate() makes (now - start < duration: inside), so that the
-        # cache starts exactly where every joint's sample becomes constant.
-        if not np.any(now_s - trajectory.start_s < trajectory.duration_s):
+        if isinstance(self._controller, CompiledController):
+            reference, inside = self._controller.evaluate(trajectory, now_s)
+        else:
+            reference = evaluate(trajectory, now_s)
+            # The very comparison evaluate() makes (now - start < duration: inside), so that
+            # the cache starts exactly where every joint's sample becomes constant.
+            inside = bool(np.any(now_s - trajectory.start_s < trajectory.duration_s))
+        if not inside:
             self._resting = (now_s, reference)
         return reference
 
@@ -560,9 +580,8 @@ class JointControllerNode(Node):
         self._restart(now_s, measurement)
         return np.zeros_like(command)
 
-    def _fill_outputs(self, command: np.ndarray) -> None:
-        """Write this cycle's command and controller state into the outgoing messages."""
-        self._command_out.effort[:] = command
+    def _fill_state(self, command: np.ndarray) -> None:
+        """Write this cycle's controller state into its outgoing message."""
         status = self._status
         if status is not None:
             fields = self._state_fields  # columns in controller_state.FIELDS order

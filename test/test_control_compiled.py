@@ -114,6 +114,11 @@ def closed_loop(steps: int, *, seed: int, faults: dict[int, str] | None = None
             trajectory = retarget(trajectory, now_s, target, 0.25)
         dt_s = 1e-3 + rng.uniform(-2e-5, 2e-5)  # realtime stamps jitter by microseconds
         reference_sample = evaluate(trajectory, now_s)
+        # The node samples the quintic with the kernel: same bits, and its resting flag is
+        # the numpy test the node made before.
+        kernel_sample, inside = compiled.evaluate(trajectory, now_s)
+        assert_identical(reference_sample, kernel_sample, f'reference at cycle {k}')
+        assert inside == bool(np.any(now_s - trajectory.start_s < trajectory.duration_s))
         fault = (faults or {}).get(k)
         dt_used: float = dt_s
         sample = measurement
@@ -130,8 +135,12 @@ def closed_loop(steps: int, *, seed: int, faults: dict[int, str] | None = None
             with pytest.raises(ValueError):
                 compiled.step(cmp_state, sample, reference_sample, dt_used)
             continue
-        got = compiled.step(cmp_state, sample, reference_sample, dt_used)
+        sent: list[np.ndarray] = []  # the node publishes the command from on_command
+        got = compiled.step(cmp_state, sample, reference_sample, dt_used,
+                            on_command=lambda command_a: sent.append(command_a.copy()))
         assert_identical(expected, got, f'cycle {k}')
+        assert len(sent) == 1, f'cycle {k}: on_command called {len(sent)} times'
+        assert_identical(expected[0], sent[0], f'command sent at cycle {k}')
         _, ref_state, status = expected
         _, cmp_state, _ = got
         contact_cycles += int(status.mode.sum())

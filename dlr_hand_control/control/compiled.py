@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from dlr_hand_control.control import fast
-from dlr_hand_control.control.arrays import FloatArray, low_pass_coefficient
+from dlr_hand_control.control.arrays import FloatArray
 from dlr_hand_control.control.controller import (
     ControllerInput,
     ControllerState,
@@ -37,12 +37,15 @@ from dlr_hand_control.control.controller import (
     ParallelController,
 )
 from dlr_hand_control.control.observer import ObserverState
+from dlr_hand_control.control.reference import JointReference
 from dlr_hand_sim.plant.compiled import check_engine
 from dlr_hand_sim.plant.fast import COMPILED
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from dlr_hand_control.control.controller import MeasurementLike
-    from dlr_hand_control.control.reference import JointReference
+    from dlr_hand_control.control.reference import QuinticTrajectory
     from dlr_hand_control.control.settings import ControllerConfig
 
 #: Measurement rows the kernel reads, in ControllerInput field order.
@@ -74,6 +77,11 @@ class CompiledController:
             arrays.joint_acceleration_time_constant_s,
             arrays.observer_acceleration_time_constant_s, arrays.blend_time_constant_s],
             dtype=np.float64).reshape(5, count)
+        filtered = self._time_constants_s > 0.0
+        self._unfiltered = ~filtered if not filtered.all() else None
+        self._safe_time_constants_s = np.where(filtered, self._time_constants_s, 1.0)
+        # The packed rows of the five weights (a view: refreshed in place).
+        self._weights = self._packed[fast.C_W_MOTOR_ACCELERATION:fast.C_W_BLEND + 1]
         self._x = np.zeros((fast.CS_FIELDS, count))
         self._meas = np.zeros((7, count))  # the plant kernel's measurement rows; 5 are read
         self._ref = np.zeros((fast.REF_FIELDS, count))
@@ -118,18 +126,38 @@ class CompiledController:
         measurement: MeasurementLike,
         reference: JointReference,
         dt_s: float,
+        on_command: Callable[[FloatArray], None] | None = None,
     ) -> tuple[FloatArray, ControllerState, ControllerStatus]:
-        """One control cycle for every joint: :meth:`ParallelController.step`'s results."""
+        """One control cycle for every joint: :meth:`ParallelController.step`'s results.
+
+        ``on_command``, if given, is called with the command [A] as soon as it is known,
+        before the new state and status are built (a node sends it from there: building them
+        is a third of the cycle). The array is only valid during the call.
+        """
         if not self._load(state, measurement, reference, dt_s):
-            return self._fallback(state, measurement, reference, dt_s)
+            return self._fallback(state, measurement, reference, dt_s, on_command)
         x = self._x
         if not fast.step_joints(self._packed, x, self._meas, self._ref, dt_s, self._status):
             self._holds = None  # x is partly updated: re-pack from the caller's state
-            return self._fallback(state, measurement, reference, dt_s)
+            return self._fallback(state, measurement, reference, dt_s, on_command)
         self.compiled_cycles += 1
+        if on_command is not None:
+            on_command(self._status[fast.T_COMMAND])
         new_state, status = self._unpack(x.copy(), self._status.copy(), state)
         self._holds = new_state
         return status.current_command_a, new_state, status
+
+    def evaluate(self, trajectory: QuinticTrajectory, now_s: float
+                 ) -> tuple[JointReference, bool]:
+        """``reference.evaluate(trajectory, now_s)`` (same bits) and whether any joint is
+        still inside its segment (False: every joint rests at its target from now on)."""
+        out = np.empty((fast.REF_FIELDS, self.config.joint_count))
+        inside = fast.evaluate_quintic(trajectory.coefficients, trajectory.start_s,
+                                       trajectory.duration_s, trajectory.effort_nm,
+                                       float(now_s), out)
+        return JointReference(out[fast.R_POSITION], out[fast.R_VELOCITY],
+                              out[fast.R_ACCELERATION], out[fast.R_JERK],
+                              out[fast.R_EFFORT]), bool(inside)
 
     # -- internals --------------------------------------------------------------------------
 
@@ -151,17 +179,32 @@ class CompiledController:
         except (AttributeError, TypeError, ValueError):
             return False  # a missing field or a wrong shape: the reference reports it
         if dt_s != self._packed_dt_s:
-            self._packed[fast.C_W_MOTOR_ACCELERATION:fast.C_W_BLEND + 1] = low_pass_coefficient(
-                float(dt_s), self._time_constants_s)
+            self._refresh_weights(float(dt_s))
             self._packed_dt_s = dt_s
         return True
 
+    def _refresh_weights(self, dt_s: float) -> None:
+        """``low_pass_coefficient(dt_s, T)`` of the five filters into the packed rows.
+
+        The same expression, hence the same bits, in three in-place calls instead of its six:
+        in realtime every period differs a little, so this runs every cycle.
+        """
+        weights = self._weights
+        np.divide(-dt_s, self._safe_time_constants_s, out=weights)
+        np.expm1(weights, out=weights)
+        np.negative(weights, out=weights)
+        if self._unfiltered is not None:
+            weights[self._unfiltered] = 1.0
+
     def _fallback(self, state: ControllerState, measurement: MeasurementLike,
-                  reference: JointReference, dt_s: float
+                  reference: JointReference, dt_s: float,
+                  on_command: Callable[[FloatArray], None] | None = None,
                   ) -> tuple[FloatArray, ControllerState, ControllerStatus]:
         self.reference_cycles += 1
         command, new_state, status = self.reference.step(state, measurement, reference, dt_s)
         self._holds = None
+        if on_command is not None:
+            on_command(command)
         return command, new_state, status
 
     def _unpack(self, x: FloatArray, st: FloatArray, previous: ControllerState

@@ -362,3 +362,39 @@ def step_joints(c: FloatArray, x: FloatArray, meas: FloatArray, ref: FloatArray,
         status[T_SATURATED, j] = 1.0 if saturated else 0.0
         status[T_SWITCHED, j] = 1.0 if switched else 0.0
     return True
+
+
+@compiled
+def evaluate_quintic(coefficients: FloatArray, start_s: FloatArray, duration_s: FloatArray,
+                     effort_nm: FloatArray, now_s: float, out: FloatArray) -> bool:
+    """``reference.evaluate`` at ``now_s`` into ``out`` (REF_FIELDS, n); True if any joint is
+    still inside its segment (the node's resting test, ``any(now - start < duration)``).
+
+    ``coefficients`` (6, n), lowest order first; the rest (n,). Same operation order as the
+    numpy code, hence the same bits.
+    """
+    inside_any = False
+    for j in range(out.shape[1]):
+        c0 = coefficients[0, j]
+        c1 = coefficients[1, j]
+        c2 = coefficients[2, j]
+        c3 = coefficients[3, j]
+        c4 = coefficients[4, j]
+        c5 = coefficients[5, j]
+        duration = duration_s[j]
+        elapsed = now_s - start_s[j]
+        tau = min(max(elapsed, 0.0), duration)
+        out[R_POSITION, j] = c0 + tau * (c1 + tau * (c2 + tau * (c3 + tau * (c4 + tau * c5))))
+        if elapsed < duration:
+            inside_any = True
+            out[R_VELOCITY, j] = c1 + tau * (2.0 * c2 + tau * (3.0 * c3 + tau * (
+                4.0 * c4 + tau * 5.0 * c5)))
+            out[R_ACCELERATION, j] = 2.0 * c2 + tau * (6.0 * c3 + tau * (
+                12.0 * c4 + tau * 20.0 * c5))
+            out[R_JERK, j] = 6.0 * c3 + tau * (24.0 * c4 + tau * 60.0 * c5)
+        else:
+            out[R_VELOCITY, j] = 0.0
+            out[R_ACCELERATION, j] = 0.0
+            out[R_JERK, j] = 0.0
+        out[R_EFFORT, j] = effort_nm[j]
+    return inside_any

@@ -235,29 +235,8 @@ def _reference_table(start: FloatArray, retargets: Sequence[Retarget], dt_s: flo
 def _evaluate(coefficients: FloatArray, start_s: FloatArray, duration_s: FloatArray,
               effort_nm: FloatArray, entry: int, now_s: float, out: FloatArray) -> None:
     """``reference.evaluate`` of table entry ``entry`` at ``now_s`` into ``out`` (5, n)."""
-    for j in range(out.shape[1]):
-        c0 = coefficients[entry, 0, j]
-        c1 = coefficients[entry, 1, j]
-        c2 = coefficients[entry, 2, j]
-        c3 = coefficients[entry, 3, j]
-        c4 = coefficients[entry, 4, j]
-        c5 = coefficients[entry, 5, j]
-        duration = duration_s[entry, j]
-        elapsed = now_s - start_s[entry, j]
-        tau = min(max(elapsed, 0.0), duration)
-        out[ctrl.R_POSITION, j] = c0 + tau * (c1 + tau * (c2 + tau * (c3 + tau * (
-            c4 + tau * c5))))
-        if elapsed < duration:
-            out[ctrl.R_VELOCITY, j] = c1 + tau * (2.0 * c2 + tau * (3.0 * c3 + tau * (
-                4.0 * c4 + tau * 5.0 * c5)))
-            out[ctrl.R_ACCELERATION, j] = 2.0 * c2 + tau * (6.0 * c3 + tau * (
-                12.0 * c4 + tau * 20.0 * c5))
-            out[ctrl.R_JERK, j] = 6.0 * c3 + tau * (24.0 * c4 + tau * 60.0 * c5)
-        else:
-            out[ctrl.R_VELOCITY, j] = 0.0
-            out[ctrl.R_ACCELERATION, j] = 0.0
-            out[ctrl.R_JERK, j] = 0.0
-        out[ctrl.R_EFFORT, j] = effort_nm[entry, j]
+    ctrl.evaluate_quintic(coefficients[entry], start_s[entry], duration_s[entry],
+                          effort_nm[entry], now_s, out)
 
 
 @compiled
