@@ -150,8 +150,8 @@ class Loop:
                 args += ['-r', f'__node:={name}']
             if list(names) != list(JOINT_NAMES):
                 args += ['-p', f'joints:=[{",".join(names)}]']
-            if spec.lockstep:
-                args += ['-p', 'use_sim_time:=true']
+            # No use_sim_time in lockstep, as dlr-hand bringup (bringup.STAMP_TIMED): the
+            # controller's time is the state stamps.
             suite.start_node(name, 'joint_controller', *args)
             self.controllers.append(name)
         if spec.glove:

@@ -4,7 +4,7 @@
 # applied to the renamed node (thumb_controller, ...).
 ros_domain_id: null        # [0..232] null = keep the environment's ROS_DOMAIN_ID (or 0)
 discovery_range: LOCALHOST  # ROS_AUTOMATIC_DISCOVERY_RANGE unless the environment sets it
-sim_mode: realtime         # realtime | lockstep (lockstep: use_sim_time on the other nodes)
+sim_mode: realtime         # realtime | lockstep (lockstep: use_sim_time on the nodes but the controllers)
 stop_timeout_s: 10.0       # [s] after SIGINT, then SIGKILL
 nodes:
   - name: hand_sim

@@ -41,6 +41,13 @@ SIM_MODES = ('realtime', 'lockstep')
 _RECORDER_GRACE_S = 0.3
 
 
+#: Executables that take their time from the hand state stamps, not from their node clock:
+#: in lockstep they need no ``use_sim_time``, which would only stamp their diagnostics in
+#: simulation time at the cost of taking every ``/clock`` message (one per plant step; about a
+#: quarter of the lockstep loop's throughput, docs/benchmarks.md).
+STAMP_TIMED = frozenset({'joint_controller'})
+
+
 @dataclass(frozen=True)
 class NodeSpec:
     """One process to start.
@@ -53,7 +60,7 @@ class NodeSpec:
         parameters: ``-p name:=value`` overrides (values rendered as YAML).
         remappings: ``-r from:=to`` remappings.
         sim_node: True for the simulator (gets ``sim_mode``); the others get ``use_sim_time``
-            in lockstep.
+            in lockstep, except the controllers (see :data:`STAMP_TIMED`).
     """
 
     name: str
@@ -265,7 +272,7 @@ def node_command(spec: NodeSpec, executable: Path, params_files: Sequence[Path],
     parameters = dict(spec.parameters)
     if spec.sim_node:
         parameters.setdefault('sim_mode', sim_mode)
-    elif sim_mode == 'lockstep':
+    elif sim_mode == 'lockstep' and Path(spec.executable).name not in STAMP_TIMED:
         parameters.setdefault('use_sim_time', True)
     for name, value in parameters.items():
         command += ['-p', f'{name}:={render_value(value)}']

@@ -121,6 +121,8 @@ class DiagnosticsPublisher:
     The callback runs in the node's executor, so it may read node state without locks.
     ``clock`` selects the timer's clock (default: the node's clock); pass :func:`steady_clock`
     in a node that uses sim time so diagnostics keep coming while simulation time stands still.
+    ``stamp_ns`` gives the header stamp [ns] (default: the node's clock now); hand_sim in
+    lockstep passes its simulation time, which it publishes rather than subscribes to.
     """
 
     def __init__(
@@ -130,15 +132,21 @@ class DiagnosticsPublisher:
         *,
         rate_hz: float = 2.0,
         clock: Clock | None = None,
+        stamp_ns: Callable[[], int] | None = None,
     ) -> None:
         self._node = node
         self._collect = collect
+        self._stamp_ns = stamp_ns
         self._publisher = node.create_publisher(DiagnosticArray, '/diagnostics', DEFAULT_QOS)
         self._timer = node.create_timer(1.0 / rate_hz, self._on_timer, clock=clock)
 
     def _on_timer(self) -> None:
         array = DiagnosticArray()
-        array.header.stamp = self._node.get_clock().now().to_msg()
+        if self._stamp_ns is None:
+            array.header.stamp = self._node.get_clock().now().to_msg()
+        else:
+            array.header.stamp.sec, array.header.stamp.nanosec = divmod(self._stamp_ns(),
+                                                                        1_000_000_000)
         array.status = list(self._collect())
         self._publisher.publish(array)
 

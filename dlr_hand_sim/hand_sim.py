@@ -126,9 +126,6 @@ class HandSimNode(Node):
         self._plant = self._make_plant(HandPlant(params))
         self._plant_flat = plant_flat
         self._lockstep = config.sim_mode is SimMode.LOCKSTEP
-        if self._lockstep:
-            # The node runs on the simulation time it publishes itself.
-            self.set_parameters([Parameter('use_sim_time', value=True)])
         self._state = self._initial_state()
         self._last_measurement = self._plant.measure(self._state)
         # Lockstep has its own watchdog (LockstepGate.overdue); the table's never fires there.
@@ -164,7 +161,11 @@ class HandSimNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._diagnostics = DiagnosticsPublisher(
             self, self._collect_diagnostics, rate_hz=config.diagnostics_rate_hz,
-            clock=self._steady)
+            clock=self._steady,
+            # Lockstep: stamped with the simulation time this node publishes on /clock. It does
+            # not subscribe to its own /clock (use_sim_time): that was one more message taken
+            # per step, for nothing but this stamp.
+            stamp_ns=(lambda: self._state.time_ns) if self._lockstep else None)
         if self._lockstep:
             self._timer = self.create_timer(_LOCKSTEP_HOUSEKEEPING_S, self._on_lockstep_timer,
                                             clock=self._steady)

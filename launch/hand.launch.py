@@ -3,8 +3,10 @@
 The same processes as ``dlr-hand bringup`` (config/bringup.yaml): ``hand_sim`` and one
 ``joint_controller`` per finger, renamed ``<finger>_controller``. The controllers take the
 ``joint_controller`` section of config/joint_controller.yaml as parameters (a params file keyed
-by the original node name would not match the renamed nodes), plus their joints. In lockstep
-every controller runs with ``use_sim_time``. Keep discovery on this host with
+by the original node name would not match the renamed nodes), plus their joints. The
+controllers take their time from the hand state stamps, so in lockstep they run without
+``use_sim_time`` too (as with ``dlr-hand bringup``: it would only cost a ``/clock`` message
+per step). Keep discovery on this host with
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` in the environment (see docs/interfaces.md).
 """
 
@@ -33,7 +35,6 @@ def _section(path: Path, node_name: str) -> dict:
 def _nodes(context, *args, **kwargs):
     config = Path(get_package_share_directory(PACKAGE)) / 'config'
     sim_mode = LaunchConfiguration('sim_mode').perform(context)
-    lockstep = sim_mode == 'lockstep'
     controller_defaults = _section(config / 'joint_controller.yaml', 'joint_controller')
     nodes = [Node(
         package=PACKAGE, executable='hand_sim', name='hand_sim', output='screen',
@@ -43,7 +44,7 @@ def _nodes(context, *args, **kwargs):
         nodes.append(Node(
             package=PACKAGE, executable='joint_controller', name=f'{finger}_controller',
             output='screen',
-            parameters=[controller_defaults, {'joints': joints, 'use_sim_time': lockstep}]))
+            parameters=[controller_defaults, {'joints': joints}]))
     return nodes
 
 
@@ -52,6 +53,6 @@ def generate_launch_description() -> LaunchDescription:
     return LaunchDescription([
         DeclareLaunchArgument('sim_mode', default_value='realtime',
                               choices=['realtime', 'lockstep'],
-                              description='hand_sim sim_mode; lockstep sets use_sim_time'),
+                              description='hand_sim sim_mode'),
         OpaqueFunction(function=_nodes),
     ])

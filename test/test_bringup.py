@@ -24,6 +24,7 @@ from std_msgs.msg import String
 from test_package import NODE_EXECUTABLES
 
 from dlr_hand_control.bringup import (
+    NodeSpec,
     Supervisor,
     bringup_environment,
     load_bringup_config,
@@ -95,7 +96,12 @@ def test_commands_rename_nodes_rekey_params_and_set_lockstep(tmp_path):
         index = commands['index_controller']
         assert index[index.index('-r') + 1] == '__node:=index_controller'
         assert 'joints:=[index_abd, index_mcp, index_pip]' in index
-        assert 'use_sim_time:=true' in index
+        # The controllers run on the state stamps: no /clock subscription (one message a
+        # step); the glove nodes and the recorder have timers on simulation time.
+        assert 'use_sim_time:=true' not in index
+        bridge = node_command(NodeSpec('glove_bridge', 'glove_bridge'),
+                              Path('/opt/bin/glove_bridge'), (), 'lockstep')
+        assert 'use_sim_time:=true' in bridge
         params_file = Path(index[index.index('--params-file') + 1])
         rekeyed = yaml.safe_load(params_file.read_text())
         original = yaml.safe_load((ROOT / 'config' / 'joint_controller.yaml').read_text())
