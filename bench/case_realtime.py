@@ -137,6 +137,8 @@ def run(*, smoke: bool, repeats: int, log: Callable[[str], None]) -> dict[str, A
                 values['latency_p99_us'], baseline[f'{base}.latency_p99_us'])
             ratios[f'{key}.latency_p50_over_baseline'] = ratio(
                 values['latency_p50_us'], baseline[f'{base}.latency_p50_us'])
+            if key == 'one_normal':  # a comparison, not a configuration the issue targets
+                continue
             targets += [
                 target(f'{key}: control rate', values['control_rate_hz'], '>=',
                        RATE_TARGET_HZ, 'Hz', baseline=baseline[f'{base}.rate_hz']),

@@ -85,6 +85,7 @@ class NameIndex:
     def __post_init__(self) -> None:
         self._position = {name: index for index, name in enumerate(self.joints)}
         self._cache: dict[tuple[str, ...], tuple[IntArray, IntArray] | Rejected] = {}
+        self._orders: dict[tuple[str, ...], IntArray | Rejected] = {}
 
     def map(self, names: Sequence[str]) -> tuple[IntArray, IntArray] | Rejected:
         """(our indices, message indices) of the names we control, or why the names are bad.
@@ -99,6 +100,29 @@ class NameIndex:
             if len(self._cache) < 64:
                 self._cache[key] = cached
         return cached
+
+    def order(self, names: Sequence[str]) -> IntArray | Rejected:
+        """For each of our joints, in our order, its index in ``names`` (all are required),
+        or why the names are bad; cached like :meth:`map` (a state arrives every cycle)."""
+        key = tuple(names)
+        cached = self._orders.get(key)
+        if cached is None:
+            cached = self._compute_order(key)
+            if len(self._orders) < 64:
+                self._orders[key] = cached
+        return cached
+
+    def _compute_order(self, names: tuple[str, ...]) -> IntArray | Rejected:
+        mapped = self.map(names)
+        if isinstance(mapped, Rejected):
+            return mapped
+        ours, theirs = mapped
+        if ours.size != len(self.joints):
+            missing = sorted(set(self.joints) - set(names))
+            return Rejected(Rejection.MISSING, f'state lacks joints {missing[:3]}')
+        order = np.empty(len(self.joints), dtype=np.intp)
+        order[ours] = theirs
+        return order
 
     def _compute(self, names: tuple[str, ...]) -> tuple[IntArray, IntArray] | Rejected:
         if len(set(names)) != len(names):
@@ -208,18 +232,12 @@ def gather_state(
     efforts: Sequence[float],
 ) -> SampleFields | Rejected:
     """Our joints' entries of a JointState, all required and finite-checked by the caller."""
-    mapped = index.map(names)
-    if isinstance(mapped, Rejected):
-        return mapped
-    ours, theirs = mapped
-    if ours.size != len(index.joints):
-        missing = sorted(set(index.joints) - set(names))
-        return Rejected(Rejection.MISSING, f'state lacks joints {missing[:3]}')
+    order = index.order(names)
+    if isinstance(order, Rejected):
+        return order
     count = len(names)
     if not (len(positions) == len(velocities) == len(efforts) == count):
         return Rejected(Rejection.LENGTH, 'position/velocity/effort lengths differ from names')
-    order = np.empty(len(index.joints), dtype=np.intp)
-    order[ours] = theirs
     return SampleFields(
         np.asarray(positions, dtype=np.float64)[order],
         np.asarray(velocities, dtype=np.float64)[order],

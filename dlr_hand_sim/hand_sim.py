@@ -321,9 +321,15 @@ class HandSimNode(Node):
             joint_effort=joint.effort, motor_position=motor.position,
             motor_velocity=motor.velocity, motor_effort=motor.effort)
 
-    def _publish(self, measurement: Measurement, stamp_ns: int) -> None:
-        """Publish one state (and ``/clock`` in lockstep) stamped ``stamp_ns``."""
+    def _publish(self, measurement: Measurement, stamp_ns: int | None) -> None:
+        """Publish one state (and ``/clock`` in lockstep) stamped ``stamp_ns``.
+
+        ``None``: the node clock once the messages are filled, just before they are sent
+        (realtime: a state's stamp is when it is published).
+        """
         self._packer.pack(measurement)
+        if stamp_ns is None:
+            stamp_ns = self.get_clock().now().nanoseconds
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
         if self._clock_pub is not None:
             _STAMP.pack_into(self._clock_raw, 4, sec, nanosec)
@@ -373,7 +379,7 @@ class HandSimNode(Node):
         stats.check_answers(commands, self._last_stamp_ns)
         self._state, measurement = self._plant.step(self._state, commands.current_a,
                                                     self._config.period_s)
-        self._publish(measurement, self.get_clock().now().nanoseconds)
+        self._publish(measurement, None)
         self._rate.tick()
         stats.cost(time.monotonic_ns() - start_ns)
 
