@@ -214,6 +214,13 @@ def carries_stamp(msg_class: Any) -> bool:
 # -- writer thread ---------------------------------------------------------------------------
 
 
+#: [s] The writer thread sleeps this long after writing what was queued, so that it wakes
+#: once per batch of messages rather than once per message (a 1 kHz suite queues about 5 000
+#: a second, and every wake-up also takes the GIL from the executor thread). Messages wait up
+#: to this long before reaching the bag writer; chunks close after chunk_max_age_s (0.5 s).
+WRITER_BATCH_S = 0.01
+
+
 class _WriterThread(threading.Thread):
     """Owns the BagWriter: adds topics and writes messages from a queue, polls chunk age.
 
@@ -255,6 +262,7 @@ class _WriterThread(threading.Thread):
                         return
                     self._handle(item, writer)
                 self._poll()
+                time.sleep(WRITER_BATCH_S)
         finally:
             if not self.closed.is_set():
                 self._finish()
