@@ -273,13 +273,20 @@ def _spin_events(executor: Any, node: Node) -> None:
     stop: list[int] = []
     signal.signal(signal.SIGTERM, lambda signum, frame: stop.append(signum))
     signal.signal(signal.SIGINT, lambda signum, frame: stop.append(signum))
-    while context.ok() and not stop:
+    spins = 0
+    while not stop:
         try:
             executor.spin_once(timeout_sec=0.1)
         except Exception:
             if context.ok():
                 raise
             break  # Ctrl-C shut the context down while a callback was publishing
+        spins += 1
+        # ok() takes two locks: not after every callback (a 1 kHz node runs thousands a
+        # second). On a shut-down context spin_once raises or returns at once, so the 256
+        # calls pass in no time.
+        if spins % 256 == 0 and not context.ok():
+            break
 
 
 def _raise_keyboard_interrupt(signum: int, frame: object) -> None:

@@ -137,7 +137,7 @@ def closed_loop(steps: int, *, seed: int, faults: dict[int, str] | None = None
             continue
         sent: list[np.ndarray] = []  # the node publishes the command from on_command
         got = compiled.step(cmp_state, sample, reference_sample, dt_used,
-                            on_command=lambda command_a: sent.append(command_a.copy()))
+                            on_command=lambda command_a, sent=sent: sent.append(command_a.copy()))
         assert_identical(expected, got, f'cycle {k}')
         assert len(sent) == 1, f'cycle {k}: on_command called {len(sent)} times'
         assert_identical(expected[0], sent[0], f'command sent at cycle {k}')
