@@ -53,6 +53,7 @@ DEG = math.pi / 180.0
 TIMEOUT_S = 0.02
 PERIOD_S = 0.001
 CONTROLLER_PARAMS = ('--params-file', 'config/joint_controller.yaml')
+COMPILED = ('-p', 'engine:=compiled')  # the numba per-cycle engine (docs/benchmarks.md)
 CONTACT_JOINT = 'middle_pip'
 CONTACT_K_D = 0.57  # N·m/rad, the paper's (declared as a per-joint override to change it)
 PRESS_RAD = 25.0 * DEG
@@ -163,6 +164,17 @@ def wait_until_stamp(harness: RosHarness, collector: Any, stamp_ns: int, what: s
     harness.wait_for(what, lambda: latest_stamp(collector) >= stamp_ns, seconds)
 
 
+def wait_caught_up(harness: RosHarness, stamp_ns: int, *collectors: Any) -> None:
+    """Until every collector has a message stamped ``stamp_ns`` or later.
+
+    This process reads several 1-2 kHz streams in one Python executor, and on a loaded machine
+    it falls behind, one topic more than another (seen: the commands half a second behind the
+    joint states). Before comparing streams up to a stamp, each must have got there.
+    """
+    harness.wait_for(f'this process to catch up to stamp {stamp_ns}', lambda: all(
+        latest_stamp(collector) >= stamp_ns for collector in collectors), 30.0)
+
+
 def wait_settled(harness: RosHarness, joints: Any, joint: str, target_rad: float, what: str,
                  *, tolerance_deg: float = 0.2, hold_s: float = 0.2, seconds: float = 30.0
                  ) -> None:
@@ -263,9 +275,11 @@ def realtime_sim(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosHarnes
     controllers' dt and references run ahead of the physics (see docs/interfaces.md).
     """
     with leased_harness(tmp_path_factory.mktemp('realtime'), 'realtime_test') as harness:
+        # The compiled plant (bit-identical, test_plant_compiled.py): the numpy one took 0.6
+        # of a core at 1 kHz under SCHED_FIFO, which the controllers and this process lacked.
         harness.start_node('hand_sim', 'hand_sim', '--realtime-priority', str(SIM_PRIORITY),
                            '--ros-args', '--params-file', 'config/hand_sim.yaml', '-p',
-                           f'command_timeout:={TIMEOUT_S}')
+                           f'command_timeout:={TIMEOUT_S}', *COMPILED)
         states = collect_states(harness, '/hand/joint_states')
         harness.wait_for('hand_sim states', lambda: len(states.messages) > 5, 30.0)
         harness.forget(states)
@@ -317,8 +331,13 @@ def two_finger_kill_and_restart(harness: RosHarness) -> None:
     motors = collect_states(harness, '/hand/motor_states')
     commands = collect_states(harness, '/hand/motor_current_command')
     diagnostics = harness.collect('/diagnostics', DiagnosticArray)
-    start_controller(harness, 'index_controller', index, priority=CONTROLLER_PRIORITY)
-    start_controller(harness, 'ring_controller', ring, priority=CONTROLLER_PRIORITY)
+    # The compiled engine (bit-identical to numpy, test_control_compiled.py): two numpy
+    # controllers at normal priority took about 0.7 of a core beside the SCHED_FIFO hand_sim
+    # and this process's three 1 kHz readers, and on a loaded CI machine they starved (hand_sim's
+    # watchdog fired every second; the move never got under way). This test is about killing and
+    # restarting a controller, not about its engine.
+    start_controller(harness, 'index_controller', index, *COMPILED, priority=CONTROLLER_PRIORITY)
+    start_controller(harness, 'ring_controller', ring, *COMPILED, priority=CONTROLLER_PRIORITY)
     try:
         harness.wait_for('both controllers commanding', lambda: {
             msg.name[0] for msg in commands.messages[-50:]} >= {index[0], ring[0]}, 30.0)
@@ -332,6 +351,7 @@ def two_finger_kill_and_restart(harness: RosHarness) -> None:
         start_ns = latest_stamp(joints)
         send_reference(harness, harness.reference, {'index_pip': 70.0 * DEG}, duration_s=4.0)
         wait_until_stamp(harness, joints, start_ns + 2_000_000_000, 'the index move under way')
+        wait_caught_up(harness, start_ns + 2_000_000_000, motors)
         index_current = abs(column(motors, 'index_pip', 'effort')[-1])
         print(f'index_pip current while moving: {index_current:.2f} A')
         assert index_current > 0.5
@@ -341,6 +361,9 @@ def two_finger_kill_and_restart(harness: RosHarness) -> None:
         harness.processes['index_controller'].wait()
         send_reference(harness, harness.reference, {'ring_pip': 5.0 * DEG})
         wait_settled(harness, joints, 'ring_pip', 5.0 * DEG, 'ring after the kill')
+        # Every index command is in once the ring's commands (still coming) and the motor
+        # states have reached the newest joint state.
+        wait_caught_up(harness, latest_stamp(joints), commands, motors)
         last_cmd_ns = max(stamp_to_ns(msg.header.stamp) for msg in commands.messages
                           if 'index_pip' in msg.name)
         # hand_sim's own data tells when it got the last command: from the step after the
@@ -356,11 +379,18 @@ def two_finger_kill_and_restart(harness: RosHarness) -> None:
         zero_ns = int(motor_stamps[first_zero])
         pip = column(motors, 'index_pip', 'effort')
         held_a = pip[first_zero - 1]
-        last_command_a = next(msg.effort[2] for msg in commands.messages if 'index_pip' in msg.name
-                          and stamp_to_ns(msg.header.stamp) == last_cmd_ns)
-        # The held value identifies the last command only below the current limit (5 A).
-        assert abs(last_command_a) < 4.99 and abs(held_a - last_command_a) < 1e-3, (
-            last_command_a, held_a)
+        # The held value identifies the last command only below the current limit (5 A). The
+        # measured current follows a held command to within a few mA while the motor turns
+        # (seen 1-4 mA: the back-EMF against the amplifier); consecutive commands of the
+        # moving joint differ by 50-150 mA, so 10 mA tells which command is held. It need not
+        # be the last one this process saw: SIGKILL can land while the controller's last
+        # command is on its way, so that it reaches this process and not hand_sim (seen in 1
+        # of 5 runs). It must be one of the last few.
+        sent = [(stamp_to_ns(msg.header.stamp), float(msg.effort[2]))
+                for msg in commands.messages if 'index_pip' in msg.name][-3:]
+        matching = [(stamp, value) for stamp, value in sent if abs(value - held_a) < 0.01]
+        assert abs(held_a) < 4.99 and matching, (held_a, sent)
+        last_cmd_ns = matching[-1][0]
         applied = first_zero - 1
         while applied > 0 and abs(pip[applied - 1] - held_a) < 1e-4:
             applied -= 1
@@ -370,7 +400,7 @@ def two_finger_kill_and_restart(harness: RosHarness) -> None:
         delay_s = (zero_ns - received_before_ns) / 1e9
         # A state is stamped when published, after its step: the watchdog's 0 A applies from
         # the start of the step, the current is seen at its end, one step's work later.
-        costs = [float(values['step_cost_mean_us']) for msg in diagnostics.messages
+        costs = [float(values['step_cost_max_us']) for msg in diagnostics.messages
                  if (values := diagnostic_values(msg, 'hand_sim: simulation')) is not None]
         step_cost_s = max(costs) / 1e6 if costs else 0.0
         limit_s = TIMEOUT_S + PERIOD_S + lateness_ns / 1e9 + step_cost_s
@@ -388,13 +418,15 @@ def two_finger_kill_and_restart(harness: RosHarness) -> None:
         # Restart: the new controller starts from the measured state (no jump).
         rest_angles = {j: column(joints, j)[-1] for j in index}
         restart_ns = latest_stamp(joints)
-        start_controller(harness, 'index_controller', index, priority=CONTROLLER_PRIORITY)
+        start_controller(harness, 'index_controller', index, *COMPILED,
+                         priority=CONTROLLER_PRIORITY)
         harness.wait_for('the restarted controller', lambda: any(
             'index_pip' in msg.name and stamp_to_ns(msg.header.stamp) > restart_ns
             for msg in commands.messages[-20:]), 30.0)
         first_ns = min(stamp_to_ns(msg.header.stamp) for msg in commands.messages
                        if 'index_pip' in msg.name and stamp_to_ns(msg.header.stamp) > restart_ns)
         wait_until_stamp(harness, joints, first_ns + 500_000_000, '0.5 s of the new controller')
+        wait_caught_up(harness, first_ns + 500_000_000, commands)
         new = [msg for msg in commands.messages if 'index_pip' in msg.name
                and stamp_to_ns(msg.header.stamp) >= first_ns]
         effort = np.array([list(msg.effort) for msg in new])

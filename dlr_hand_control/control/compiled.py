@@ -93,8 +93,9 @@ class CompiledController:
         self.reference_cycles = 0
 
     def warm_up(self) -> float:
-        """Run the kernel once on scratch arrays, so that the first real cycle is not the one
-        that loads (or, on a fresh install, compiles: ~3 s) its machine code. Seconds taken."""
+        """Run the kernels (control law, quintic) once on scratch arrays, so that the first
+        real cycle is not the one that loads (or, on a fresh install, compiles: ~3 s) their
+        machine code. Seconds taken."""
         started = time.perf_counter()
         count = self.config.joint_count
         scratch = fast.pack_state(self.reference.initial_state(ControllerInput(
@@ -102,6 +103,8 @@ class CompiledController:
         fast.step_joints(self._packed, scratch, np.zeros((7, count)),
                          np.zeros((fast.REF_FIELDS, count)), self._packed_dt_s,
                          np.zeros((fast.ST_FIELDS, count)))
+        fast.evaluate_quintic(np.zeros((6, count)), np.zeros(count), np.ones(count),
+                              np.zeros(count), 0.0, np.zeros((fast.REF_FIELDS, count)))
         return time.perf_counter() - started
 
     @property
