@@ -61,7 +61,9 @@ def register(subparsers: Any) -> None:
     parser.add_argument('--engine', choices=ENGINES, default=None,
                         help='offline: auto (compiled loop when it reproduces the case, the '
                              'default), fast, or reference (the numpy classes); default from '
-                             f'{ENGINE_ENV} (docs/benchmarks.md)')
+                             f"{ENGINE_ENV} (docs/benchmarks.md). Over ROS: the nodes' "
+                             'engine parameter (auto, the default: compiled kernels when numba '
+                             'is installed; fast: compiled; reference: numpy)')
     parser.add_argument('--realtime', action='store_true',
                         help='over ROS: hand_sim in realtime mode (wall-clock loop) instead of '
                              'lockstep (deterministic, simulation time)')

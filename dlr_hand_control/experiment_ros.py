@@ -304,6 +304,10 @@ def publish_references(publisher: Any, events: Sequence[ReferenceEvent]) -> None
         publisher.publish(message)
 
 
+#: ``dlr-hand experiment --engine`` (the offline runner's names) -> the nodes' ``engine``.
+NODE_ENGINES = {'auto': 'auto', 'fast': 'compiled', 'reference': 'reference'}
+
+
 @dataclass(frozen=True)
 class RunOptions:
     """What ``dlr-hand experiment`` asked for (from its arguments)."""
@@ -317,6 +321,9 @@ class RunOptions:
     bag: Path | None
     log_dir: Path | None
     quiet: bool = False
+    #: The nodes' ``engine`` (``auto``: the compiled kernels, bit-identical to numpy, when
+    #: numba is installed; ``compiled``; ``reference``).
+    engine: str = 'auto'
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> RunOptions:
@@ -325,7 +332,8 @@ class RunOptions:
                    rate_hz=float(args.rate), config_path=args.config,
                    backlash_compensation=not args.no_backlash_compensation,
                    observer=not args.no_observer, bag=args.bag,
-                   log_dir=getattr(args, 'log_dir', None))
+                   log_dir=getattr(args, 'log_dir', None),
+                   engine=NODE_ENGINES[getattr(args, 'engine', None) or 'auto'])
 
 
 @dataclass
@@ -372,7 +380,8 @@ def execute(options: RunOptions) -> tuple[Any, Any, RunOutcome]:
             raise ExperimentError(msg)
         run.subscribe()
         reference_pub = run.reference_publisher()
-        sim_params = hand_sim_parameters(scenario, rate_hz=options.rate_hz, lockstep=lockstep)
+        sim_params = hand_sim_parameters(scenario, rate_hz=options.rate_hz, lockstep=lockstep,
+                                         engine=options.engine)
         if lockstep:
             # Nobody answers hand_sim's first state; it must not re-publish it before the
             # driver resets it (which starts the run with everything connected).
@@ -391,7 +400,7 @@ def execute(options: RunOptions) -> tuple[Any, Any, RunOutcome]:
         run.start('joint_controller', [
             *_command('joint_controller', 'dlr_hand_control.joint_controller'), '--ros-args',
             '--params-file', str(controller_file), *ros_arguments(controller_parameters(
-                scenario, rate_hz=options.rate_hz, lockstep=lockstep))])
+                scenario, rate_hz=options.rate_hz, engine=options.engine))])
         recorder = options.bag is not None and _start_recorder(run, options.bag, lockstep)
         run.wait_for('the nodes to connect', lambda: reference_pub.get_subscription_count() > 0
                      and all(run.matched(topic) for topic in TOPICS)

@@ -201,9 +201,10 @@ def test_node_parameters_of_the_scenarios():
     assert sim['plant.joints.index_pip.environment.lower_obstacle_rad'] == pytest.approx(
         10 * DEG)
     assert 'plant.joints.index_pip.environment.upper_obstacle_rad' not in sim
+    assert sim['engine'] == 'auto'
     controller = controller_parameters(build_scenario('fig7d', observer=False), rate_hz=500.0,
-                                       lockstep=False)
-    assert controller == {'use_sim_time': False, 'nominal_period': 0.002,
+                                       engine='reference')
+    assert controller == {'engine': 'reference', 'nominal_period': 0.002,
                           'enforce_reference_bounds': False, 'observer.enabled': False}
     arguments = ros_arguments({'a': True, 'b': 0.1, 'c': [0.0, 1.5], 'd': 'lockstep'})
     assert arguments == ['-p', 'a:=true', '-p', 'b:=0.1', '-p', 'c:=[0.0,1.5]', '-p',

@@ -99,13 +99,16 @@ def period_ns(rate_hz: float) -> int:
 
 
 def hand_sim_parameters(scenario: Scenario, *, rate_hz: float, lockstep: bool,
-                        joint_names: Sequence[str] = JOINT_NAMES) -> dict[str, object]:
-    """hand_sim's parameters for the scenario: mode, rate, start pose, the joint's obstacles."""
+                        joint_names: Sequence[str] = JOINT_NAMES, engine: str = 'auto'
+                        ) -> dict[str, object]:
+    """hand_sim's parameters for the scenario: mode, rate, engine, start pose, the joint's
+    obstacles."""
     start = [scenario.start_angle_rad if name == JOINT else 0.0 for name in joint_names]
     prefix = f'plant.joints.{JOINT}.environment.'
     params: dict[str, object] = {
         'sim_mode': 'lockstep' if lockstep else 'realtime',
         'publish_rate': float(rate_hz),
+        'engine': engine,
         'initial_positions': start,
         prefix + 'stiffness_nm_per_rad': OBSTACLE_STIFFNESS_NM_PER_RAD,
         prefix + 'damping_nm_s_per_rad': OBSTACLE_DAMPING_NM_S_PER_RAD,
@@ -117,16 +120,17 @@ def hand_sim_parameters(scenario: Scenario, *, rate_hz: float, lockstep: bool,
     return params
 
 
-def controller_parameters(scenario: Scenario, *, rate_hz: float, lockstep: bool
+def controller_parameters(scenario: Scenario, *, rate_hz: float, engine: str = 'auto'
                           ) -> dict[str, object]:
     """joint_controller's parameters for the scenario (on top of its params file).
 
     ``enforce_reference_bounds`` is off because the offline runner applies the scenario's
     segments as given (fig7c's torque steps are 1 ms steps of θ_d); the run over ROS must get
-    the same reference.
+    the same reference. No ``use_sim_time`` in lockstep either: the controller's time is the
+    state stamps (it would only take every ``/clock`` message).
     """
     params: dict[str, object] = {
-        'use_sim_time': lockstep,
+        'engine': engine,
         'nominal_period': period_ns(rate_hz) / NS_PER_S,
         'enforce_reference_bounds': False,
     }
