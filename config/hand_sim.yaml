@@ -15,6 +15,7 @@ hand_sim:
     initial_positions: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # [rad] initial state and ~/reset pose, per joint (runtime)
     lockstep_joints: [thumb_abd, thumb_mcp, thumb_pip, index_abd, index_mcp, index_pip, middle_abd, middle_mcp, middle_pip, ring_abd, ring_mcp, ring_pip]  # [names] lockstep starts when all of these answered the initial state
     lockstep_timeout: 1.0  # [s wall] lockstep watchdog: a silent joint leaves the command set, 0 A (runtime)
+    lockstep_clock_subscribers: 0  # [readers] lockstep: the first step also waits for this many /clock readers (sim-time nodes); 0: no wait
     lockstep_republish_period: 0.5  # [s wall] lockstep: re-publish the latest state when no step happened for this long
     diagnostics_rate: 2.0  # [Hz] /diagnostics (wall time)
     engine: reference  # [reference|compiled|auto] plant code: numpy, or the numba kernels (same results, ~10x cheaper per period; opt-in, docs/benchmarks.md)

@@ -118,8 +118,14 @@ def natural_sequence_s() -> float:
 def build_config(options: DemoOptions, bag: Path | None) -> BringupConfig:
     """The processes of the demo."""
     config_dir = ROOT / 'config'
+    # Lockstep: simulation time starts once the nodes on it (glove publisher and bridge, the
+    # recorder) read /clock; started beside a loop that already takes both cores, the bridge
+    # was seen never to get /clock (docs/interfaces.md, lockstep protocol).
+    clock_readers = 2 + (bag is not None)
     nodes = [NodeSpec('hand_sim', 'hand_sim', params_files=(config_dir / 'hand_sim.yaml',),
-                      parameters=object_parameters(), sim_node=True)]
+                      parameters=(*object_parameters(),
+                                  ('lockstep_clock_subscribers', clock_readers)),
+                      sim_node=True)]
     nodes.extend(
         NodeSpec(f'{finger}_controller', 'joint_controller',
                  params_files=(config_dir / 'joint_controller.yaml',),

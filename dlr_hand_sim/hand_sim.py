@@ -362,7 +362,7 @@ class HandSimNode(Node):
             self._log_recovered()
         if self._lockstep:
             self._gate.mark(result)
-            if self._gate.ready(commands.active):
+            if self._gate.ready(commands.active) and self._clock_readers_ready():
                 self._lockstep_step()
         elif msg.stamp_ns:
             self._latency.record(receipt_ns - msg.stamp_ns)
@@ -402,14 +402,35 @@ class HandSimNode(Node):
         if overdue.size:
             commands.drop(overdue)
             self._log_timeout(overdue)
-            if gate.ready(commands.active):
+            if gate.ready(commands.active) and self._clock_readers_ready():
                 self._lockstep_step()
                 return
+        if not gate.started and gate.ready(commands.active) and self._clock_readers_ready():
+            self._lockstep_step()  # the answers were in; the last /clock reader just matched
+            return
         if (self._last_publish_wall_ns < 0
                 or now_ns - self._last_publish_wall_ns >= self._config.republish_period_ns):
             # Same stamp again: a controller that already answered it sees a repeat.
             self._publish(self._last_measurement, gate.state_stamp_ns)
             gate.published(self._last_publish_wall_ns)
+
+    def _clock_readers_ready(self) -> bool:
+        """Lockstep start: whether ``lockstep_clock_subscribers`` readers matched /clock.
+
+        Simulation time stands still until then: nodes on simulation time that connect while
+        the loop already takes the CPU were seen never to get /clock (the glove bridge then
+        rejected every frame as ahead of its clock).
+        """
+        wanted = self._config.lockstep_clock_subscribers
+        if self._gate.started or wanted == 0 or self._clock_pub is None:
+            return True
+        matched = self._clock_pub.get_subscription_count()
+        if matched < wanted:
+            self.get_logger().info(
+                f'lockstep: waiting for {wanted} /clock reader(s) before the first step '
+                f'({matched} matched)', throttle_duration_sec=2.0)
+            return False
+        return True
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:

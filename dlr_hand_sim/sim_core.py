@@ -120,6 +120,10 @@ def node_params(joint_names: Sequence[str] = JOINT_NAMES) -> tuple[NodeParam, ..
                   'lockstep watchdog: a commanded joint that has not answered for this long '
                   '(wall time) is dropped from the command set and gets 0 A; (0, 3600]',
                   read_only=False),
+        NodeParam('lockstep_clock_subscribers', 0, 'readers',
+                  'lockstep: the first step also waits until this many readers have matched '
+                  '/clock (the nodes on simulation time: glove nodes, recorder), so that they '
+                  'connect before the loop takes the CPU; 0: do not wait; [0, 100]'),
         NodeParam('lockstep_republish_period', 0.5, 's (wall)',
                   'lockstep: re-publish the latest state (same stamp) when no step happened '
                   'for this long, so late joiners can answer; (0, 60]'),
@@ -144,6 +148,7 @@ class SimConfig:
     lockstep_joints: tuple[str, ...] = JOINT_NAMES
     lockstep_timeout_ns: int = NS_PER_S
     republish_period_ns: int = NS_PER_S // 2
+    lockstep_clock_subscribers: int = 0
     diagnostics_rate_hz: float = 2.0
     engine: str = 'reference'
 
@@ -251,7 +256,16 @@ def sim_config_from_parameters(values: Mapping[str, object]) -> SimConfig:
         diagnostics_rate_hz=_number('diagnostics_rate', values.get('diagnostics_rate', 2.0),
                                     0.0, 100.0, 'Hz'),
         engine=_engine(values.get('engine', 'reference')),
+        lockstep_clock_subscribers=_count('lockstep_clock_subscribers',
+                                          values.get('lockstep_clock_subscribers', 0), 100),
     )
+
+
+def _count(name: str, value: object, high: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= high:
+        msg = f'parameter {name!r} must be an integer in [0, {high}] (got {value!r})'
+        raise ConfigError(msg)
+    return value
 
 
 def _engine(value: object) -> str:

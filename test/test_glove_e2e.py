@@ -30,8 +30,6 @@ def _start_suite(harness, *glove_args: str) -> None:
     sim_time = ['-p', 'use_sim_time:=true']
     harness.start_node('hand_sim', 'hand_sim', '--ros-args', '--params-file',
                        'config/hand_sim.yaml', '-p', 'sim_mode:=lockstep')
-    harness.start_node('joint_controller', 'joint_controller', '--ros-args', '--params-file',
-                       'config/joint_controller.yaml', *sim_time)
     # The bridge limited to what the hand can do (at 5 A the motor's viscous damping allows
     # 1.19 rad/s at the joint): the built-in grasp peaks at ~2.3 rad/s, which the bridge's
     # default limit (3 rad/s, made for faster hands) would pass on to the controllers.
@@ -40,6 +38,15 @@ def _start_suite(harness, *glove_args: str) -> None:
                        '-p', 'max_joint_speed_rad_s:=1.0', '-p', 'max_joint_accel_rad_s2:=20.0')
     harness.start_node('glove_publisher', 'glove_publisher', '--ros-args', '--params-file',
                        'config/glove_publisher.yaml', *sim_time, *glove_args)
+    # The controller last: simulation time stands still until it answers hand_sim's first
+    # state, so the glove nodes start and connect (to /clock above all) on an idle machine.
+    # Started after the controller, they came up beside a lockstep loop already taking both
+    # cores, and in 5 of 6 runs the bridge's clock never moved: every glove frame was then
+    # "from the future" and rejected (the hand trailed the glove by 10-30°).
+    harness.wait_for('the glove nodes on /clock', lambda: harness.node.count_subscribers(
+        '/clock') >= 2 and harness.node.count_publishers('/hand/reference') >= 1, 60.0)
+    harness.start_node('joint_controller', 'joint_controller', '--ros-args', '--params-file',
+                       'config/joint_controller.yaml', *sim_time)
 
 
 def _tracking(references, states, *, after_s: float) -> tuple[np.ndarray, np.ndarray]:

@@ -490,6 +490,32 @@ def test_lockstep_drops_a_dead_controller_after_the_wall_timeout(ros_harness: Ro
     index.close(harness)
 
 
+def test_lockstep_waits_for_the_clock_readers_before_the_first_step(ros_harness: RosHarness):
+    """``lockstep_clock_subscribers``: answered, but no step until enough /clock readers."""
+    harness = ros_harness
+    harness.start_node('lockstep', 'hand_sim', '--ros-args', '--params-file',
+                       'config/hand_sim.yaml', '-p', 'sim_mode:=lockstep',
+                       '-p', 'lockstep_joints:=[index_pip]', '-p', 'lockstep_clock_subscribers:=2',
+                       '-p', 'lockstep_republish_period:=0.1')
+    joints = harness.collect('/hand/joint_states', JointState)
+    controller = PdController(harness, ['index_pip'], [TARGET_RAD])
+    try:
+        # The controller answers the re-published initial state; this process's /clock reader
+        # is the only one: simulation time must stand at 0.
+        harness.wait_for('the initial state answered', lambda: len(joints.messages) >= 5, 20.0)
+        first_clock = harness.collect('/clock', Clock)
+        harness.spin(1.0)
+        assert {stamp_to_ns(msg.header.stamp) for msg in joints.messages} == {0}
+        assert 'waiting for 2 /clock reader(s) before the first step' in harness.log('lockstep')
+        second_clock = harness.collect('/clock', Clock)  # the second reader: it starts
+        harness.wait_for('lockstep to start', lambda: joints.messages and stamp_to_ns(
+            joints.messages[-1].header.stamp) >= 100_000_000, 20.0)
+        assert second_clock.messages and first_clock.messages
+    finally:
+        controller.close(harness)
+    assert harness.stop('lockstep') == 0, harness.log('lockstep')
+
+
 # ------------------------------------------------------------------------- start-up validation
 @pytest.mark.parametrize(('override', 'message'), [
     ('plant.motor.current_limit_a:=-1.0',
