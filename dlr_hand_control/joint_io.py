@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import StrEnum
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple, TypeVar
 
 import numpy as np
 
@@ -18,7 +18,7 @@ from dlr_hand_sim.plant.joints import DIP_NAMES, JOINT_NAMES, joint_kind
 from dlr_hand_sim.plant.params import DEFAULT_LIMITS_RAD
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
+    from collections.abc import Callable, Sequence
 
 FloatArray = np.ndarray[Any, np.dtype[np.float64]]
 IntArray = np.ndarray[Any, np.dtype[np.intp]]
@@ -93,24 +93,12 @@ class NameIndex:
         Names of the hand that belong to other controllers are ignored; names that are not
         joints of the hand, and duplicates, reject the message.
         """
-        key = tuple(names)
-        cached = self._cache.get(key)
-        if cached is None:
-            cached = self._compute(key)
-            if len(self._cache) < 64:
-                self._cache[key] = cached
-        return cached
+        return _memoised(self._cache, tuple(names), self._compute)
 
     def order(self, names: Sequence[str]) -> IntArray | Rejected:
         """For each of our joints, in our order, its index in ``names`` (all are required),
         or why the names are bad; cached like :meth:`map` (a state arrives every cycle)."""
-        key = tuple(names)
-        cached = self._orders.get(key)
-        if cached is None:
-            cached = self._compute_order(key)
-            if len(self._orders) < 64:
-                self._orders[key] = cached
-        return cached
+        return _memoised(self._orders, tuple(names), self._compute_order)
 
     def _compute_order(self, names: tuple[str, ...]) -> IntArray | Rejected:
         mapped = self.map(names)
@@ -136,6 +124,20 @@ class NameIndex:
         ours_index = np.array([pair[0] for pair in ours], dtype=np.intp)
         message_index = np.array([pair[1] for pair in ours], dtype=np.intp)
         return ours_index, message_index
+
+
+_Value = TypeVar('_Value')
+
+
+def _memoised(cache: dict[tuple[str, ...], _Value], key: tuple[str, ...],
+              compute: Callable[[tuple[str, ...]], _Value]) -> _Value:
+    """``cache[key]``, computed on a miss; at most 64 entries are kept (one per publisher)."""
+    cached = cache.get(key)
+    if cached is None:
+        cached = compute(key)
+        if len(cache) < 64:
+            cache[key] = cached
+    return cached
 
 
 class ReferenceUpdate(NamedTuple):

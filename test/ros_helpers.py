@@ -303,13 +303,19 @@ def ros_harness(request: pytest.FixtureRequest, tmp_path: Path,
 
 
 @contextlib.contextmanager
-def leased_harness(tmp_dir: Path, node_name: str) -> Iterator[RosHarness]:
-    """A RosHarness on its own leased ROS_DOMAIN_ID (environment restored afterwards)."""
+def leased_harness(tmp_dir: Path, node_name: str, environment: dict[str, str] | None = None
+                   ) -> Iterator[RosHarness]:
+    """A RosHarness on its own leased ROS_DOMAIN_ID (environment restored afterwards).
+
+    ``environment``: more variables for this process's participant and the started nodes.
+    """
     lease = DomainLease()
+    extra = environment or {}
     saved = {key: os.environ.get(key) for key in ('ROS_DOMAIN_ID',
-                                                  'ROS_AUTOMATIC_DISCOVERY_RANGE')}
+                                                  'ROS_AUTOMATIC_DISCOVERY_RANGE', *extra)}
     os.environ['ROS_DOMAIN_ID'] = str(lease.domain_id)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ.update(extra)
     harness = RosHarness(tmp_dir, lease.domain_id, node_name=node_name)
     try:
         yield harness

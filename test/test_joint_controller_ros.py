@@ -274,7 +274,14 @@ def realtime_sim(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RosHarnes
     the plant one period per tick but stamps states with the wall clock, late ticks make the
     controllers' dt and references run ahead of the physics (see docs/interfaces.md).
     """
-    with leased_harness(tmp_path_factory.mktemp('realtime'), 'realtime_test') as harness:
+    # UDP only, no shared-memory transport: this class SIGKILLs and restarts a controller
+    # beside a SCHED_FIFO hand_sim, and with Fast-DDS's shared memory the kill/restart test
+    # passed 2 of 6 runs (a restarted controller's commands reached hand_sim but never this
+    # process; a finger's timing went wrong), with UDPv4 10 of 11 (2026-12-14, no reruns; the
+    # failure: both controllers starved). The controllers stay at normal priority: under
+    # SCHED_FIFO 5 this process starved instead (0 of 5).
+    with leased_harness(tmp_path_factory.mktemp('realtime'), 'realtime_test',
+                        {'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}) as harness:
         # The compiled plant (bit-identical, test_plant_compiled.py): the numpy one took 0.6
         # of a core at 1 kHz under SCHED_FIFO, which the controllers and this process lacked.
         harness.start_node('hand_sim', 'hand_sim', '--realtime-priority', str(SIM_PRIORITY),
@@ -341,6 +348,11 @@ def two_finger_kill_and_restart(harness: RosHarness) -> None:
     try:
         harness.wait_for('both controllers commanding', lambda: {
             msg.name[0] for msg in commands.messages[-50:]} >= {index[0], ring[0]}, 30.0)
+        # Commanding is not listening: a reference sent before a controller's reader matched
+        # this publisher is lost to it (VOLATILE), and that finger never moves (seen).
+        harness.wait_for('both controllers on /hand/reference',
+                         lambda: harness.reference.get_subscription_count() >= 2, 30.0)
+        harness.spin(0.2)  # the controllers' readers match this writer too (both directions)
         # Both follow: a ring step and an index step; no timing is specified here, so they
         # are judged on the outcome (a loaded machine may starve the realtime loop).
         send_reference(harness, harness.reference, {'ring_pip': 15.0 * DEG})
