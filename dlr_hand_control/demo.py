@@ -118,10 +118,11 @@ def natural_sequence_s() -> float:
 def build_config(options: DemoOptions, bag: Path | None) -> BringupConfig:
     """The processes of the demo."""
     config_dir = ROOT / 'config'
-    # Lockstep: simulation time starts once the nodes on it (glove publisher and bridge, the
-    # recorder) read /clock; started beside a loop that already takes both cores, the bridge
-    # was seen never to get /clock (docs/interfaces.md, lockstep protocol).
-    clock_readers = 2 + (bag is not None)
+    # Lockstep: simulation time starts once the nodes on it read /clock: the glove publisher
+    # and bridge, and the recorder twice (its sim-time clock and its recording of /clock).
+    # Started beside a loop that already takes both cores, the bridge was seen never to get
+    # /clock (docs/interfaces.md, lockstep protocol).
+    clock_readers = 2 + (2 if bag is not None else 0)
     nodes = [NodeSpec('hand_sim', 'hand_sim', params_files=(config_dir / 'hand_sim.yaml',),
                       parameters=(*object_parameters(),
                                   ('lockstep_clock_subscribers', clock_readers)),
