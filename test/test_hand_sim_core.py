@@ -43,6 +43,9 @@ def test_config_defaults_and_integer_periods():
     assert config.lockstep_joints == JOINT_NAMES
     assert sim_config_from_parameters({'publish_rate': 300}).period_ns == 3_333_333
     assert sim_config_from_parameters({'sim_mode': 'LockStep'}).sim_mode is SimMode.LOCKSTEP
+    assert config.lockstep_clock_subscribers == 0
+    assert sim_config_from_parameters(
+        {'lockstep_clock_subscribers': 4}).lockstep_clock_subscribers == 4
 
 
 @pytest.mark.parametrize(('values', 'match'), [
@@ -56,6 +59,10 @@ def test_config_defaults_and_integer_periods():
     ({'lockstep_joints': ['pinky_pip']}, "'lockstep_joints' names joints that are not"),
     ({'initial_positions': [0.0]}, "'initial_positions' must have one angle per joint"),
     ({'initial_positions': [math.inf] * 12}, r"'initial_positions'\[0\] must be a finite"),
+    ({'lockstep_clock_subscribers': -1}, r"'lockstep_clock_subscribers' must be an integer in "
+                                         r'\[0, 100\]'),
+    ({'lockstep_clock_subscribers': 1.5}, "'lockstep_clock_subscribers' must be an integer"),
+    ({'lockstep_clock_subscribers': True}, "'lockstep_clock_subscribers' must be an integer"),
 ])
 def test_config_errors_name_the_parameter_and_rule(values, match):
     with pytest.raises(ConfigError, match=match):
