@@ -176,7 +176,6 @@ class JointControllerNode(Node):
         self._stop_started_ns = 0
         self._stop_from_a = np.zeros(count)
         self._command_a = np.zeros(count)
-        self._cycle_stamp_ns = 0  # stamp of the state the cycle being computed answers
         self._rejected: Counter[str] = Counter()
         self._counts: Counter[str] = Counter()
         self._cycles = RateCounter()
@@ -422,7 +421,6 @@ class JointControllerNode(Node):
             self._start_due_references(stamp_ns, now_s)
         assert self._state is not None and self._trajectory is not None
         reference = self._reference(now_s)
-        self._cycle_stamp_ns = stamp_ns
         controller = self._controller
         if self._activity is Activity.ENABLED and isinstance(controller, CompiledController):
             # The command leaves before the kernel's rows become the state and status
@@ -438,13 +436,14 @@ class JointControllerNode(Node):
         self._command_a = command
         self._cycles.tick()
         self._fill_state(command)
-        if self._status is not None:
-            self._state_pub.publish(self._state_out.serialized(stamp_ns))
+        self._publish_state(stamp_ns)
 
     def _send_command(self, command_a: np.ndarray) -> None:
-        """Publish this cycle's command (stamped with the state it answers)."""
+        """Publish this cycle's command, stamped with the state it answers (the latest)."""
+        stamp_ns = self._last_stamp_ns
+        assert stamp_ns is not None  # set by _cycle before the controller steps
         self._command_out.effort[:] = command_a
-        self._command_pub.publish(self._command_out.serialized(self._cycle_stamp_ns))
+        self._command_pub.publish(self._command_out.serialized(stamp_ns))
 
     def _reference(self, now_s: float) -> JointReference:
         """The quintic sampled at ``now_s``; after every segment's end, the cached rest.
@@ -593,7 +592,11 @@ class JointControllerNode(Node):
             fields[:, 5] = command
 
     def _publish(self, stamp_ns: int) -> None:
+        """The last command and controller state again, stamped ``stamp_ns`` (a repeat)."""
         self._command_pub.publish(self._command_out.serialized(stamp_ns))
+        self._publish_state(stamp_ns)
+
+    def _publish_state(self, stamp_ns: int) -> None:
         if self._status is not None:
             self._state_pub.publish(self._state_out.serialized(stamp_ns))
 
