@@ -28,8 +28,10 @@ def _stamp_s(msg) -> float:
 
 def _start_suite(harness, *glove_args: str) -> None:
     sim_time = ['-p', 'use_sim_time:=true']
+    # The first step also waits until hand_sim's /clock writer matched both glove nodes.
     harness.start_node('hand_sim', 'hand_sim', '--ros-args', '--params-file',
-                       'config/hand_sim.yaml', '-p', 'sim_mode:=lockstep')
+                       'config/hand_sim.yaml', '-p', 'sim_mode:=lockstep',
+                       '-p', 'lockstep_clock_subscribers:=2')
     # The bridge limited to what the hand can do (at 5 A the motor's viscous damping allows
     # 1.19 rad/s at the joint): the built-in grasp peaks at ~2.3 rad/s, which the bridge's
     # default limit (3 rad/s, made for faster hands) would pass on to the controllers.
