@@ -17,6 +17,9 @@ bag_recorder:
     split_max_bytes: 0          # [B] start a new .mcap file at this size; 0 = never
     split_max_duration_s: 0.0   # [s] start a new .mcap file after this long; 0 = never
     fsync: true                 # fsync every closed chunk (survives power loss, not only SIGKILL)
-    queue_depth: 1000           # subscription history depth (absorbs bursts)
+    queue_depth: 10000          # subscription history depth: a reader that is not taken in time drops
+                                # its oldest samples silently (no message_lost event); 10000 covers a
+                                # 2.5 s recorder stall at the demo's 4000 commands/s (1000 lost 66 steps
+                                # under a CPU hog); memory is allocated as used (RSS unchanged)
     diagnostics_rate_hz: 1.0    # [Hz] /diagnostics status rate
     max_duration_s: 0.0         # [s] stop and finalise after this long; 0 = until SIGINT/SIGTERM

@@ -411,7 +411,7 @@ class BagRecorderNode(Node):
         self._split_max_duration_s = float(_declare(
             self, 'split_max_duration_s', 0.0, 'new .mcap file after this long [s]; 0: never'))
         self._fsync = bool(_declare(self, 'fsync', True, 'fsync every closed chunk'))
-        self._depth = int(_declare(self, 'queue_depth', 1000, 'subscription history depth'))
+        self._depth = int(_declare(self, 'queue_depth', 10000, 'subscription history depth'))
         self._diagnostics_rate_hz = float(_declare(self, 'diagnostics_rate_hz', 1.0,
                                                    '/diagnostics rate [Hz]'))
         self._max_duration_s = float(_declare(

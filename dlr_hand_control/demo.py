@@ -46,6 +46,8 @@ OBJECT_CONTACT_DEG: dict[str, float] = {
 }
 # A hard object: with J_d = 0 the torque settles with B_d/(K_d + K_e) = 60 ms (20 N·m/rad: 0.3 s).
 OBJECT_STIFFNESS_NM_PER_RAD = 100.0
+#: [s wall] hand_sim's lockstep watchdog in the demo (see build_config).
+DEMO_LOCKSTEP_TIMEOUT_S = 5.0
 _RECORDER_SUMMARY = re.compile(r'bag_recorder: (finished|FAILED).*?lost (\d+)')
 
 
@@ -123,9 +125,13 @@ def build_config(options: DemoOptions, bag: Path | None) -> BringupConfig:
     # Started beside a loop that already takes both cores, the bridge was seen never to get
     # /clock (docs/interfaces.md, lockstep protocol).
     clock_readers = 2 + (2 if bag is not None else 0)
+    # A lockstep watchdog of 5 s instead of 1 s: a controller starved for a second on a loaded
+    # machine (seen once in CI: the thumb missed one step) is waited for, not dropped; a dead
+    # one is still found, and the supervisor reports any process that exits.
     nodes = [NodeSpec('hand_sim', 'hand_sim', params_files=(config_dir / 'hand_sim.yaml',),
                       parameters=(*object_parameters(),
-                                  ('lockstep_clock_subscribers', clock_readers)),
+                                  ('lockstep_clock_subscribers', clock_readers),
+                                  ('lockstep_timeout', DEMO_LOCKSTEP_TIMEOUT_S)),
                       sim_node=True)]
     nodes.extend(
         NodeSpec(f'{finger}_controller', 'joint_controller',
