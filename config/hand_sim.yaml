@@ -18,7 +18,7 @@ hand_sim:
     lockstep_clock_subscribers: 0  # [readers] lockstep: the first step also waits for this many /clock readers (sim-time nodes); 0: no wait
     lockstep_republish_period: 0.5  # [s wall] lockstep: re-publish the latest state when no step happened for this long
     diagnostics_rate: 2.0  # [Hz] /diagnostics (wall time)
-    engine: auto  # [auto|compiled|reference] plant code: auto = the numba kernels (same results as numpy, ~10x cheaper per period, docs/benchmarks.md) unless numba is missing or noise is set; reference = numpy
+    engine: reference  # [reference|compiled|auto] plant code: numpy, or the numba kernels (same results, ~10x cheaper per period; opt-in, docs/benchmarks.md)
     plant:
       substeps: 2  # [1] chosen: 0.5 ms substeps at 1 kHz, see docs/model.md
       motor:

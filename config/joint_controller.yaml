@@ -7,9 +7,8 @@
 # Per-joint overrides: overrides.<joint>.<group>.<key>, e.g.
 #   overrides: {index_pip: {impedance: {k_d_nm_per_rad: 0.8}}}
 # Node parameters: `joints` (list, default all 12; e.g. -p joints:=[index_abd,index_mcp,index_pip]),
-# `state_timeout` [s], `stop_ramp_time` [s], `nominal_period` [s], `engine` (auto|compiled|reference:
-# auto, the default, runs the control law as a numba kernel with the numpy results; reference =
-# numpy) (docs/interfaces.md).
+# `state_timeout` [s], `stop_ramp_time` [s], `nominal_period` [s], `engine` (reference|compiled|auto:
+# numpy, or the control law as a numba kernel with the same results; opt-in) (docs/interfaces.md).
 # `dlr-hand design-smc` prints the sliding mode gains and the margins of (17) and (18).
 joint_controller:
   ros__parameters:

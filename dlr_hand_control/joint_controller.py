@@ -1,12 +1,11 @@
 """``joint_controller``: the parallel torque/position controller for a set of joints, as a node.
 
-Thin wrapper around :class:`~dlr_hand_control.control.controller.ParallelController` (with
-``engine:=auto``, the default, or ``compiled``: its compiled twin
-:mod:`dlr_hand_control.control.compiled`). One control cycle per hand state: when
-``/hand/joint_states`` and ``/hand/motor_states`` of the same stamp have arrived, it starts
-the references that are due, samples the quintic reference, steps the controller and
-publishes ``/hand/motor_current_command`` (stamped with the state it answers, which is what
-hand_sim's lockstep waits for) and ``/hand/controller/state``.
+Thin wrapper around :class:`~dlr_hand_control.control.controller.ParallelController` (or,
+with ``engine:=compiled``, its compiled twin :mod:`dlr_hand_control.control.compiled`). One
+control cycle per hand state: when ``/hand/joint_states`` and ``/hand/motor_states`` of the
+same stamp have arrived, it starts the references that are due, samples the quintic reference,
+steps the controller and publishes ``/hand/motor_current_command`` (stamped with the state it
+answers, which is what hand_sim's lockstep waits for) and ``/hand/controller/state``.
 
 The per-cycle path avoids rclpy's message conversions: the two state topics are subscribed raw
 and read with :class:`~dlr_hand_control.joint_state_cdr.JointStateDecoder`, and both outputs
@@ -222,9 +221,9 @@ class JointControllerNode(Node):
             ('nominal_period', 0.001, 's, the control period assumed for the first cycle'),
             ('enforce_reference_bounds', True, 'stretch reference segments that would exceed '
              'reference_bounds.* (speed, acceleration, jerk of the SMC design)'),
-            ('engine', 'auto', 'control law code: auto (the default: compiled when numba is '
-             'there), compiled (numba kernel, the same results as numpy, ~10x cheaper per '
-             'cycle; see docs/benchmarks.md), or reference (numpy)'),
+            ('engine', 'reference', 'control law code: reference (numpy, the default), compiled '
+             '(numba kernel, same results, ~10x cheaper per cycle; opt-in, see '
+             'docs/benchmarks.md), or auto (compiled when numba is there)'),
         )
         for name, default, description in node_defaults:
             if not self.has_parameter(name):

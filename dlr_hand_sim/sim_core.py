@@ -129,10 +129,10 @@ def node_params(joint_names: Sequence[str] = JOINT_NAMES) -> tuple[NodeParam, ..
                   'for this long, so late joiners can answer; (0, 60]'),
         NodeParam('diagnostics_rate', 2.0, 'Hz', '/diagnostics publish rate (wall time); '
                   '(0, 100]'),
-        NodeParam('engine', 'auto', 'auto|compiled|reference',
-                  'plant code: auto (the default: the compiled kernels unless numba is missing '
-                  'or sensor noise is configured), compiled (numba kernels, same results as '
-                  'numpy, ~10x cheaper per period; see docs/benchmarks.md), reference (numpy)'),
+        NodeParam('engine', 'reference', 'reference|compiled|auto',
+                  'plant code: reference (numpy, the default), compiled (numba kernels, same '
+                  'results, ~10x cheaper per period; opt-in, see docs/benchmarks.md), auto '
+                  '(compiled where it can run)'),
     )
 
 
@@ -150,7 +150,7 @@ class SimConfig:
     republish_period_ns: int = NS_PER_S // 2
     lockstep_clock_subscribers: int = 0
     diagnostics_rate_hz: float = 2.0
-    engine: str = 'auto'
+    engine: str = 'reference'
 
     @property
     def period_ns(self) -> int:
@@ -255,7 +255,7 @@ def sim_config_from_parameters(values: Mapping[str, object]) -> SimConfig:
             60.0, 's')),
         diagnostics_rate_hz=_number('diagnostics_rate', values.get('diagnostics_rate', 2.0),
                                     0.0, 100.0, 'Hz'),
-        engine=_engine(values.get('engine', 'auto')),
+        engine=_engine(values.get('engine', 'reference')),
         lockstep_clock_subscribers=_count('lockstep_clock_subscribers',
                                           values.get('lockstep_clock_subscribers', 0), 100),
     )

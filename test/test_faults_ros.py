@@ -41,6 +41,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from ros_helpers import RosHarness, diagnostic_values, leased_harness
 from test_joint_controller_ros import (
+    COMPILED,
     collect_states,
     column,
     latest_stamp,
@@ -117,11 +118,11 @@ def harness(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[RosHarne
             _set_nice(previous)
 
 
-def start_sim(harness: RosHarness, name: str = 'hand_sim', *,
+def start_sim(harness: RosHarness, name: str = 'hand_sim', *extra: str,
               priority: int = SIM_PRIORITY) -> None:
     harness.start_node(name, 'hand_sim', '--realtime-priority', str(priority), '--ros-args',
                        '--params-file', 'config/hand_sim.yaml', '-p',
-                       f'command_timeout:={TIMEOUT_S}')
+                       f'command_timeout:={TIMEOUT_S}', *extra)
 
 
 def reference_publisher(harness: RosHarness) -> Any:
@@ -189,7 +190,12 @@ def test_controller_killed_while_moving_to_a_limit(harness: RosHarness) -> None:
     a few periods; measured 0.01-0.1°), and hand_sim's watchdog diagnostics name exactly
     index's joints as timed out and ring's as commanded.
     """
-    start_sim(harness)
+    # The compiled engines (bit-identical to numpy, test_plant_compiled.py and
+    # test_control_compiled.py): what is judged is the suite through a kill, not its engine.
+    # With numpy (0.6 + 2 × 0.35 cores beside this process) one CPU hog starved index's
+    # controller to ~half its cycles and the finger was killed at 22-46° instead of 92°, too
+    # slow to count as moving (0 of 4 runs passed); with the kernels 6 of 7 did (CI failed it).
+    start_sim(harness, 'hand_sim', *COMPILED)
     reference_publisher(harness)
     index, ring = finger_joints('index'), finger_joints('ring')
     joints = collect_states(harness, '/hand/joint_states')
@@ -198,11 +204,11 @@ def test_controller_killed_while_moving_to_a_limit(harness: RosHarness) -> None:
     # it ~110 of its 1000 cycles a second, too few to move the finger to where it is killed.
     harness.start_node('index_controller', 'joint_controller', '--ros-args', *CONTROLLER_ARGS,
                        '-r', '__node:=index_controller', '-p',
-                       f'joints:=[{",".join(index)}]', observer_nice=True)
+                       f'joints:=[{",".join(index)}]', *COMPILED, observer_nice=True)
     # ring's controller under SCHED_FIFO 5 (below hand_sim): its tracking is judged, and at
     # normal priority the other sessions' load starved it for 60-270 ms many times a second.
     # One more real-time process stays within the kernel's real-time budget; two did not.
-    start_controller(harness, 'ring_controller', ring, priority=TRACKED_PRIORITY)
+    start_controller(harness, 'ring_controller', ring, *COMPILED, priority=TRACKED_PRIORITY)
     harness.wait_for('both controllers commanding', lambda: all(any(
         v[f'{joint}.command'] == 'active' for _, v in statuses(diagnostics, WATCHDOG_STATUS))
         for joint in (index[0], ring[0])), 30.0)
@@ -282,12 +288,13 @@ def test_hand_sim_restart_while_the_controller_runs(harness: RosHarness) -> None
     jump to the 2-5 A the move needs), never beyond 5 A, an overshoot of the 20° goal below
     1°, and 20° reached within 0.2° again.
     """
-    start_sim(harness, 'hand_sim')
+    start_sim(harness, 'hand_sim', *COMPILED)  # the kernels, as in the kill test above
     reference_publisher(harness)
     joints = collect_states(harness, '/hand/joint_states')
     commands = collect_states(harness, '/hand/motor_current_command')
     diagnostics = harness.collect('/diagnostics', DiagnosticArray)
-    start_controller(harness, 'controller', priority=TRACKED_PRIORITY)  # judged: see the top
+    start_controller(harness, 'controller', None, *COMPILED,
+                     priority=TRACKED_PRIORITY)  # judged: see the top
     harness.wait_for('the controller commanding', lambda: len(commands.messages) > 50, 30.0)
     wait_for_reference_readers(harness, 1)
     send_reference(harness, harness.reference, {'index_pip': 20.0 * DEG})
@@ -301,7 +308,7 @@ def test_hand_sim_restart_while_the_controller_runs(harness: RosHarness) -> None
     gap_status = [v for t, v in statuses(diagnostics, 'controller: controller')
                   if t > killed_at + 0.6]
     restarted_ns = time.time_ns()
-    start_sim(harness, 'hand_sim_2')
+    start_sim(harness, 'hand_sim_2', *COMPILED)
     harness.wait_for('states of the new hand_sim', lambda: latest_stamp(joints) > restarted_ns,
                      30.0)
     wait_settled(harness, joints, 'index_pip', 20.0 * DEG, 'after the restart', seconds=30.0)

@@ -1,7 +1,8 @@
 """Glove → bridge → controller → hand, end to end over ROS (issue 5).
 
 hand_sim (lockstep, no obstacles), one joint_controller for all 12 joints, glove_bridge and
-glove_publisher run as processes, every node on sim time. The test records the references the
+glove_publisher run as processes, the glove nodes on sim time (the controller's time is the
+state stamps, as `dlr-hand bringup` runs it in lockstep). The test records the references the
 bridge publishes and the joint angles the hand reports, and compares them on the hand's stamps.
 """
 
@@ -20,11 +21,6 @@ from dlr_hand_sim.plant.joints import JOINT_NAMES
 pytestmark = pytest.mark.ros
 
 POWER_GRASP_S = 5.0  # open 0.5 s, close 1.2 s + 0.3 s, hold 1.5 s, release 1.2 s + 0.3 s
-#: hand_sim and the controller on numpy, not the nodes' default compiled kernels: lockstep does
-#: not wait for the glove, so the frames' way through publisher and bridge costs simulation
-#: time in proportion to the loop's speed; the compiled loop, about twice as fast, made the
-#: joint trail the glove by 1.44° RMS (numpy: 0.87-1.01°). docs/glove.md, "Lockstep".
-ENGINE = ('-p', 'engine:=reference')
 
 
 def _stamp_s(msg) -> float:
@@ -33,27 +29,34 @@ def _stamp_s(msg) -> float:
 
 def _start_suite(harness, *glove_args: str) -> None:
     sim_time = ['-p', 'use_sim_time:=true']
-    # The first step also waits until hand_sim's /clock writer matched both glove nodes.
+    # Simulation time stands still until the controller answered hand_sim's first state and
+    # hand_sim's /clock writer matched both glove nodes (lockstep_clock_subscribers:=2): the
+    # glove nodes then connect to /clock on an idle machine (started beside a lockstep loop
+    # that already took both cores, the bridge was seen never to get /clock, 10-30° RMS).
     harness.start_node('hand_sim', 'hand_sim', '--ros-args', '--params-file',
                        'config/hand_sim.yaml', '-p', 'sim_mode:=lockstep',
-                       '-p', 'lockstep_clock_subscribers:=2', *ENGINE)
+                       '-p', 'lockstep_clock_subscribers:=2')
+    # Without use_sim_time, as `dlr-hand bringup` starts it in lockstep (its time is the state
+    # stamps): it is no /clock reader, so the two that hand_sim waits for are the glove nodes.
+    harness.start_node('joint_controller', 'joint_controller', '--ros-args', '--params-file',
+                       'config/joint_controller.yaml')
     # The bridge limited to what the hand can do (at 5 A the motor's viscous damping allows
     # 1.19 rad/s at the joint): the built-in grasp peaks at ~2.3 rad/s, which the bridge's
     # default limit (3 rad/s, made for faster hands) would pass on to the controllers.
     harness.start_node('glove_bridge', 'glove_bridge', '--ros-args', '--params-file',
                        'config/glove_bridge.yaml', *sim_time,
                        '-p', 'max_joint_speed_rad_s:=1.0', '-p', 'max_joint_accel_rad_s2:=20.0')
+    # The glove publisher last, once the controller listens to the bridge: references are
+    # volatile, and with the controller started last its reader matched the bridge's writer up
+    # to 1.1 s of simulation time after the glove began (seen 2 runs in 5): the grasp's start
+    # never reached it and the joint trailed the glove by 0.8 s (20-50° RMS).
+    harness.wait_for('the controller and this node on /hand/reference', lambda: (
+        harness.node.count_subscribers('/hand/reference') >= 2
+        and harness.node.count_publishers('/hand/reference') >= 1
+        and harness.node.count_subscribers('/clock') >= 1), 60.0)
+    harness.spin(0.5)  # the bridge's side of the match (discovery)
     harness.start_node('glove_publisher', 'glove_publisher', '--ros-args', '--params-file',
                        'config/glove_publisher.yaml', *sim_time, *glove_args)
-    # The controller last: simulation time stands still until it answers hand_sim's first
-    # state, so the glove nodes start and connect (to /clock above all) on an idle machine.
-    # Started after the controller, they came up beside a lockstep loop already taking both
-    # cores, and in 5 of 6 runs the bridge's clock never moved: every glove frame was then
-    # "from the future" and rejected (the hand trailed the glove by 10-30°).
-    harness.wait_for('the glove nodes on /clock', lambda: harness.node.count_subscribers(
-        '/clock') >= 2 and harness.node.count_publishers('/hand/reference') >= 1, 60.0)
-    harness.start_node('joint_controller', 'joint_controller', '--ros-args', '--params-file',
-                       'config/joint_controller.yaml', *sim_time, *ENGINE)
 
 
 def _tracking(references, states, *, after_s: float) -> tuple[np.ndarray, np.ndarray]:
