@@ -7,7 +7,8 @@ SCHED_FIFO controllers need nearly two cores and starve the recorder); then the 
 controller under normal scheduling. Each run is measured in ``repeats`` consecutive windows
 (30 s in all; 9 s for the normal-scheduling run) and the medians are reported. The smoke run
 does the first configuration only.
-Baseline: :mod:`bench.pingpong` in timer mode at 1 kHz, same messages, same scheduling.
+Baseline: :mod:`bench.pingpong` in timer mode at 1 kHz, same messages, same scheduling,
+measured before and after the loop runs (medians over both sets of windows).
 
 Latency is measured inside hand_sim (its ``command_latency_histogram``): receipt of a command
 minus the stamp of the state it answers, so no observer process or extra subscriber changes
@@ -35,25 +36,32 @@ LATENCY_RATIO_TARGET = 1.3
 CORES_TARGET = 1.5
 
 
-def baseline_windows(work_dir: Path, *, priority: int, window_s: float, repeats: int,
-                     ) -> dict[str, float]:
-    """Median p50/p99/p99.9 round trip [µs] and CPU of the timer-mode ping-pong."""
+def baseline_rows(work_dir: Path, *, priority: int, window_s: float, repeats: int,
+                  ) -> list[dict[str, float]]:
+    """Per window of the timer-mode ping-pong: p50/p99/p99.9 round trip [µs], rate, CPU."""
     result = run_pingpong(work_dir, mode='timer', warmup_s=1.0, duration_s=window_s,
                           windows=repeats, priority=priority)
     rows = []
+    cores = sum(result['cores'].values())
     for window in result['windows']:
         hist = Histogram.parse(window['latency_histogram'])
         sent = window['sent']
         rows.append({'p50': hist.percentile_us(0.5), 'p99': hist.percentile_us(0.99),
                      'p999': hist.percentile_us(0.999), 'rate': window['sent_per_s'],
-                     'late': 100.0 * (1.0 - hist.at_most(PERIOD_NS) / sent) if sent else 0.0})
+                     'late': 100.0 * (1.0 - hist.at_most(PERIOD_NS) / sent) if sent else 0.0,
+                     'cores': cores})
+    return rows
+
+
+def summarise_baseline(rows: list[dict[str, float]]) -> dict[str, float]:
+    """Medians over the baseline windows (before and after the loop runs)."""
     return {
         'latency_p50_us': median(r['p50'] for r in rows),
         'latency_p99_us': median(r['p99'] for r in rows),
         'latency_p999_us': median(r['p999'] for r in rows),
         'rate_hz': median(r['rate'] for r in rows),
         'late_percent': median(r['late'] for r in rows),
-        'cores_total': sum(result['cores'].values()),
+        'cores_total': median(r['cores'] for r in rows),
     }
 
 
@@ -116,22 +124,40 @@ def run(*, smoke: bool, repeats: int, log: Callable[[str], None]) -> dict[str, A
     with tempfile.TemporaryDirectory(prefix='bench-realtime-') as tmp:
         work = Path(tmp)
         priorities = sorted({spec.priority for _, spec in runs}, reverse=True)
-        for priority in priorities:
-            key = 'pingpong' if priority else 'pingpong_normal'
-            log(f'baseline: rclpy ping-pong at 1 kHz, '
-                f'{"SCHED_FIFO " + str(priority) if priority else "normal scheduling"}')
-            values = baseline_windows(work / key, priority=priority,
+        rows: dict[int, list[dict[str, float]]] = {priority: [] for priority in priorities}
+
+        def measure_baseline(when: str) -> None:
+            # Before and after the loop runs: the machine drifts within a run (baseline p99
+            # 450-1 470 µs between runs of one day), and the median of both sides is the
+            # fairer denominator for the loop windows measured in between.
+            for priority in priorities:
+                key = 'pingpong' if priority else 'pingpong_normal'
+                log(f'baseline ({when}): rclpy ping-pong at 1 kHz, '
+                    f'{"SCHED_FIFO " + str(priority) if priority else "normal scheduling"}')
+                found = baseline_rows(work / f'{key}_{when}', priority=priority,
                                       window_s=min(window_s, 4.0 if priority else 2.0),
                                       repeats=repeats)
-            baseline.update({f'{key}.{name}': value for name, value in values.items()})
+                baseline[f'{key}.latency_p99_us_{when}'] = median(r['p99'] for r in found)
+                rows[priority] += found
+
+        measure_baseline('before')
+        loops: dict[str, dict[str, float]] = {}
         for key, spec in runs:
             # The comparison run under normal scheduling gets 30 % of the time (make bench's
             # budget of 8 minutes).
             run_window_s = 0.3 * window_s if key == 'one_normal' else window_s
             log(f'{key}: {spec.label}, {repeats} × {run_window_s:g} s')
-            values = loop_windows(spec, work / key, window_s=run_window_s, repeats=repeats,
-                                  log=log, smoke=smoke)
-            metrics.update({f'{key}.{name}': value for name, value in values.items()})
+            loops[key] = loop_windows(spec, work / key, window_s=run_window_s,
+                                      repeats=repeats, log=log, smoke=smoke)
+            metrics.update({f'{key}.{name}': value for name, value in loops[key].items()})
+        if not smoke:
+            measure_baseline('after')
+        for priority in priorities:
+            key = 'pingpong' if priority else 'pingpong_normal'
+            baseline.update({f'{key}.{name}': value
+                             for name, value in summarise_baseline(rows[priority]).items()})
+        for key, spec in runs:
+            values = loops[key]
             base = 'pingpong' if spec.priority == FIFO_PRIORITY else 'pingpong_normal'
             ratios[f'{key}.latency_p99_over_baseline'] = ratio(
                 values['latency_p99_us'], baseline[f'{base}.latency_p99_us'])
@@ -156,7 +182,8 @@ def run(*, smoke: bool, repeats: int, log: Callable[[str], None]) -> dict[str, A
         'ratios': ratios, 'targets': targets,
         'notes': [
             f'{repeats} window(s) of {window_s:g} s per run after a {SETTLE_S:g} s settle; '
-            'medians',
+            'medians; the baseline is measured before and after the loop runs (the smoke run: '
+            'before only) and its medians are over both',
             f'one = one joint_controller for 12 joints, hand_sim and it under SCHED_FIFO '
             f'{FIFO_PRIORITY}; finger = one per finger, SCHED_FIFO on hand_sim only (as '
             'config/bringup.yaml; four SCHED_FIFO controllers starved the recorder); '
