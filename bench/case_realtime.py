@@ -36,6 +36,11 @@ LATENCY_RATIO_TARGET = 1.3
 CORES_TARGET = 1.5
 
 
+def baseline_key(priority: int) -> str:
+    """The results key of the baseline measured under ``priority`` (0: normal scheduling)."""
+    return 'pingpong' if priority else 'pingpong_normal'
+
+
 def baseline_rows(work_dir: Path, *, priority: int, window_s: float, repeats: int,
                   ) -> list[dict[str, float]]:
     """Per window of the timer-mode ping-pong: p50/p99/p99.9 round trip [µs], rate, CPU."""
@@ -131,7 +136,7 @@ def run(*, smoke: bool, repeats: int, log: Callable[[str], None]) -> dict[str, A
             # 450-1 470 µs between runs of one day), and the median of both sides is the
             # fairer denominator for the loop windows measured in between.
             for priority in priorities:
-                key = 'pingpong' if priority else 'pingpong_normal'
+                key = baseline_key(priority)
                 log(f'baseline ({when}): rclpy ping-pong at 1 kHz, '
                     f'{"SCHED_FIFO " + str(priority) if priority else "normal scheduling"}')
                 found = baseline_rows(work / f'{key}_{when}', priority=priority,
@@ -153,12 +158,12 @@ def run(*, smoke: bool, repeats: int, log: Callable[[str], None]) -> dict[str, A
         if not smoke:
             measure_baseline('after')
         for priority in priorities:
-            key = 'pingpong' if priority else 'pingpong_normal'
+            key = baseline_key(priority)
             baseline.update({f'{key}.{name}': value
                              for name, value in summarise_baseline(rows[priority]).items()})
         for key, spec in runs:
             values = loops[key]
-            base = 'pingpong' if spec.priority == FIFO_PRIORITY else 'pingpong_normal'
+            base = baseline_key(spec.priority)
             ratios[f'{key}.latency_p99_over_baseline'] = ratio(
                 values['latency_p99_us'], baseline[f'{base}.latency_p99_us'])
             ratios[f'{key}.latency_p50_over_baseline'] = ratio(
