@@ -73,6 +73,8 @@ REALTIME_LEAD_S = 0.5
 REALTIME_SIM_PRIORITY = 10
 #: Lockstep: hand_sim's re-publish period while the driver connects everything [s wall].
 LOCKSTEP_HOLD_S = 30.0
+#: Lockstep: the re-publish period once the run has started (hand_sim's default) [s wall].
+LOCKSTEP_REPUBLISH_S = 0.5
 _STAMP = struct.Struct('<iI')
 _CONTROLLER_STATUS = 'joint_controller: controller'
 _SIM_STATUS = 'hand_sim: simulation'
@@ -255,20 +257,40 @@ class RosRun:
         """Whether the driver's subscription to ``topic`` has a publisher."""
         return bool(self._subscriptions[topic].get_publisher_count() > 0)
 
+    def _call(self, srv_type: Any, service: str, request: Any, seconds: float) -> Any:
+        """Call ``service`` and spin until its response (ExperimentError on a timeout)."""
+        client = self.node.create_client(srv_type, service)
+        try:
+            self.wait_for(f'service {service}', client.service_is_ready, seconds)
+            future = client.call_async(request)
+            self.wait_for(f'the response of {service}', future.done, seconds)
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
     def call_trigger(self, service: str, seconds: float = 30.0) -> str:
         """Call a std_srvs/Trigger service; its message (ExperimentError on failure)."""
         from std_srvs.srv import Trigger
 
-        client = self.node.create_client(Trigger, service)
-        self.wait_for(f'service {service}', client.service_is_ready, seconds)
-        future = client.call_async(Trigger.Request())
-        self.wait_for(f'the response of {service}', future.done, seconds)
-        response = future.result()
-        self.node.destroy_client(client)
+        response = self._call(Trigger, service, Trigger.Request(), seconds)
         if response is None or not response.success:
             msg = f'{service} failed: {getattr(response, "message", "no response")}'
             raise ExperimentError(msg)
         return str(response.message)
+
+    def set_parameter(self, node: str, name: str, value: float, seconds: float = 30.0) -> None:
+        """Set a parameter of ``node`` (ExperimentError when the node refuses it)."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+
+        request = SetParameters.Request(parameters=[Parameter(name, value=value)
+                                                    .to_parameter_msg()])
+        response = self._call(SetParameters, f'/{node}/set_parameters', request, seconds)
+        results = [] if response is None else list(response.results)
+        if len(results) != 1 or not results[0].successful:
+            reason = results[0].reason if results else 'no response'
+            msg = f'{node}: setting {name} to {value!r} failed: {reason}'
+            raise ExperimentError(msg)
 
     def subscribed(self, topic: str, node_name: str) -> bool:
         """Whether ``node_name`` has a subscription on ``topic``."""
@@ -416,6 +438,10 @@ def execute(options: RunOptions) -> tuple[Any, Any, RunOutcome]:
             run.wait_for('the controller to queue the references', lambda: _pending(
                 run) == len(events), 30.0)
             run.call_trigger('/hand_sim/reset')
+            # The hold was for the state before the reset. The reset's state can still miss a
+            # controller whose reader matched hand_sim's writer after the driver's did: with
+            # the hold, the loop then stood 30 s until the re-publish (1 run in 4 here).
+            run.set_parameter('hand_sim', 'lockstep_republish_period', LOCKSTEP_REPUBLISH_S)
         else:
             run.wait_for("the controller's first cycles", lambda: len(states.blobs) > 20, 30.0)
             # The newest stamp seen on any topic (one topic's queue may lag behind another's).
@@ -481,7 +507,8 @@ def _loop_summary(run: RosRun) -> dict[str, Any]:
     summary: dict[str, Any] = {}
     sim = run.latest_diagnostics(_SIM_STATUS) or {}
     for key in ('sim_mode', 'step_rate_hz', 'real_time_factor', 'steps', 'late_steps',
-                'late_fraction', 'missed_periods', 'late_command_steps', 'step_cost_mean_us'):
+                'late_fraction', 'missed_periods', 'late_command_steps', 'step_cost_mean_us',
+                'lockstep_republished'):
         if key in sim:
             summary[f'hand_sim_{key}'] = sim[key]
     controller = run.latest_diagnostics(_CONTROLLER_STATUS) or {}

@@ -71,6 +71,7 @@ from dlr_hand_sim.sim_core import (
     validate_command_timeout,
     validate_initial_positions,
     validate_lockstep_timeout,
+    validate_republish_period,
 )
 
 if TYPE_CHECKING:
@@ -142,6 +143,7 @@ class HandSimNode(Node):
         self._watchdog_log: dict[str, tuple[int, int]] = {}  # kind: last log [ns], unlogged
         self._rejects_since_log = 0
         self._last_publish_wall_ns = -1
+        self._republished = 0  # lockstep states sent again with the same stamp
         self._last_stamp_ns = 0
         self._steady = steady_clock()
 
@@ -271,6 +273,8 @@ class HandSimNode(Node):
                     updates['command_timeout'] = validate_command_timeout(value)
                 elif name == 'lockstep_timeout':
                     updates['lockstep_timeout'] = validate_lockstep_timeout(value)
+                elif name == 'lockstep_republish_period':
+                    updates['lockstep_republish_period'] = validate_republish_period(value)
                 elif name == 'initial_positions':
                     updates['initial_positions'] = validate_initial_positions(
                         list(value), len(self._config.joint_names))
@@ -297,6 +301,8 @@ class HandSimNode(Node):
                 self._commands.timeout_ns = config.command_timeout_ns
         if 'lockstep_timeout' in updates:
             config = replace(config, lockstep_timeout_ns=updates['lockstep_timeout'])
+        if 'lockstep_republish_period' in updates:
+            config = replace(config, republish_period_ns=updates['lockstep_republish_period'])
         if 'initial_positions' in updates:
             config = replace(config, initial_positions_rad=updates['initial_positions'])
         self._config = config
@@ -411,6 +417,8 @@ class HandSimNode(Node):
         if (self._last_publish_wall_ns < 0
                 or now_ns - self._last_publish_wall_ns >= self._config.republish_period_ns):
             # Same stamp again: a controller that already answered it sees a repeat.
+            if self._last_publish_wall_ns >= 0:
+                self._republished += 1
             self._publish(self._last_measurement, gate.state_stamp_ns)
             gate.published(self._last_publish_wall_ns)
 
@@ -563,7 +571,8 @@ class HandSimNode(Node):
             missing = commands.names_of(self._gate.missing(commands.active))
             waiting = not self._gate.started or (missing and rate_hz == 0.0)
             values += [('lockstep_started', self._gate.started),
-                       ('lockstep_waiting_for', ' '.join(missing))]
+                       ('lockstep_waiting_for', ' '.join(missing)),
+                       ('lockstep_republished', self._republished)]
             if waiting and missing:
                 level = WARN
                 message = f'lockstep waiting for commands of: {", ".join(missing)}'

@@ -126,7 +126,7 @@ def node_params(joint_names: Sequence[str] = JOINT_NAMES) -> tuple[NodeParam, ..
                   'connect before the loop takes the CPU; 0: do not wait; [0, 100]'),
         NodeParam('lockstep_republish_period', 0.5, 's (wall)',
                   'lockstep: re-publish the latest state (same stamp) when no step happened '
-                  'for this long, so late joiners can answer; (0, 60]'),
+                  'for this long, so late joiners can answer; (0, 60]', read_only=False),
         NodeParam('diagnostics_rate', 2.0, 'Hz', '/diagnostics publish rate (wall time); '
                   '(0, 100]'),
         NodeParam('engine', 'reference', 'reference|compiled|auto',
@@ -207,6 +207,11 @@ def validate_lockstep_timeout(value: object) -> int:
     return seconds_to_ns(_number('lockstep_timeout', value, 0.0, 3600.0, 's'))
 
 
+def validate_republish_period(value: object) -> int:
+    """``lockstep_republish_period`` [s] to ns; raises ConfigError."""
+    return seconds_to_ns(_number('lockstep_republish_period', value, 0.0, 60.0, 's'))
+
+
 def validate_initial_positions(value: object, joint_count: int) -> tuple[float, ...]:
     """``initial_positions`` [rad]: one finite number per joint; raises ConfigError."""
     if isinstance(value, str) or not isinstance(value, Sequence):
@@ -250,9 +255,8 @@ def sim_config_from_parameters(values: Mapping[str, object]) -> SimConfig:
         initial_positions_rad=validate_initial_positions(initial, len(joints)),
         lockstep_joints=lockstep,
         lockstep_timeout_ns=validate_lockstep_timeout(values.get('lockstep_timeout', 1.0)),
-        republish_period_ns=seconds_to_ns(_number(
-            'lockstep_republish_period', values.get('lockstep_republish_period', 0.5), 0.0,
-            60.0, 's')),
+        republish_period_ns=validate_republish_period(
+            values.get('lockstep_republish_period', 0.5)),
         diagnostics_rate_hz=_number('diagnostics_rate', values.get('diagnostics_rate', 2.0),
                                     0.0, 100.0, 'Hz'),
         engine=_engine(values.get('engine', 'reference')),

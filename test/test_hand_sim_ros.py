@@ -515,6 +515,40 @@ def test_lockstep_waits_for_the_clock_readers_before_the_first_step(ros_harness:
         controller.close(harness)
     assert harness.stop('lockstep') == 0, harness.log('lockstep')
 
+def test_lockstep_republish_period_changes_at_runtime(ros_harness: RosHarness):
+    """A held first state (30 s) is re-sent every 0.1 s once the period is lowered at runtime.
+
+    ``dlr-hand experiment`` holds the state until its reset, then lowers the period: a reset
+    state that missed a late-matched controller reader is sent again within 0.1 s (with the
+    hold, the loop stood 30 s; 1 of 4 CLI runs). Out-of-range values are refused.
+    """
+    harness = ros_harness
+    harness.start_node('lockstep', 'hand_sim', '--ros-args', '--params-file',
+                       'config/hand_sim.yaml', '-p', 'sim_mode:=lockstep',
+                       '-p', 'lockstep_republish_period:=30.0')
+    joints = harness.collect('/hand/joint_states', JointState)
+    diagnostics = harness.collect('/diagnostics', DiagnosticArray)
+    status = wait_for_status(harness, diagnostics, 'hand_sim: simulation', 'diagnostics',
+                             lambda v: 'lockstep_republished' in v, 30.0)
+    assert int(status['lockstep_republished']) == 0
+    harness.spin(1.0)
+    held = len(joints.messages)
+    assert held <= 1  # the first state, if this reader matched before it was sent
+    for bad in (0.0, 61.0):
+        (result,) = harness.set_parameters('hand_sim', {'lockstep_republish_period': bad})
+        assert not result.successful and 'lockstep_republish_period' in result.reason
+    (result,) = harness.set_parameters('hand_sim', {'lockstep_republish_period': 0.1})
+    assert result.successful, result.reason
+    harness.spin(1.5)
+    # 1.5 s at 0.1 s: about 15 re-sends; at least 8 leaves room for a loaded machine's timer.
+    resent = len(joints.messages) - held
+    assert resent >= 8, resent
+    assert {stamp_to_ns(msg.header.stamp) for msg in joints.messages} == {0}  # no step
+    status = wait_for_status(harness, diagnostics, 'hand_sim: simulation', 'the count',
+                             lambda v: int(v['lockstep_republished']) >= 8)
+    assert int(status['lockstep_republished']) >= resent - 1
+
+
 
 # ------------------------------------------------------------------------- start-up validation
 @pytest.mark.parametrize(('override', 'message'), [
