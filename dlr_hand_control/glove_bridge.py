@@ -63,6 +63,7 @@ from dlr_hand_control.ros_common import (
     WARN,
     DiagnosticsPublisher,
     RateCounter,
+    add_executor_argument,
     diagnostic_status,
     ns_to_stamp,
     run_node,
@@ -258,8 +259,12 @@ def calibration_from_parameters(
 class GloveBridgeNode(Node):
     """The ``glove_bridge`` node (see the module docstring)."""
 
-    def __init__(self, **node_options: Any) -> None:
+    def __init__(self, *, message_info: bool = True, **node_options: Any) -> None:
         """Args:
+            message_info: take the glove frames with their DDS message info, for the
+                ``latency_receipt_*`` figures. rclpy's EventsExecutor calls a subscription
+                with the message only (a callback that wants the info fails there), so a
+                bridge spun by it passes False and reports those figures as nan.
             node_options: passed to :class:`rclpy.node.Node` (e.g. ``context``, ``cli_args``).
 
         Raises:
@@ -326,8 +331,9 @@ class GloveBridgeNode(Node):
         self._previous_state = BridgeState.WAITING
 
         self._publisher = self.create_publisher(JointTrajectory, REFERENCE_TOPIC, REFERENCE_QOS)
-        self._glove_sub = self.create_subscription(JointState, GLOVE_TOPIC, self._on_glove,
-                                                   STATE_QOS)
+        self._glove_sub = self.create_subscription(
+            JointState, GLOVE_TOPIC, self._on_glove_with_info if message_info else self._on_glove,
+            STATE_QOS)
         self._hand_sub = None
         if static['start_from_hand_state']:
             # Raw, read by the CDR decoder: 1 kHz of rclpy message conversions and a Python
@@ -360,7 +366,11 @@ class GloveBridgeNode(Node):
             return int(self.get_clock().now().nanoseconds)
         return time.monotonic_ns()
 
-    def _on_glove(self, msg: JointState, info: dict[str, Any]) -> None:
+    def _on_glove_with_info(self, msg: JointState, info: dict[str, Any]) -> None:
+        self._on_glove(msg, info.get('received_timestamp') if isinstance(info, dict) else None)
+
+    def _on_glove(self, msg: JointState, received_ns: int | None = None) -> None:
+        """One glove frame; ``received_ns``: its DDS receipt time [ns, system clock], if known."""
         entry_ns = time.monotonic_ns()
         timeout_ns = self._timeout_now_ns()
         clock_ns = self.get_clock().now().nanoseconds
@@ -377,9 +387,8 @@ class GloveBridgeNode(Node):
         self._publish(result)
         done_ns = time.monotonic_ns()
         self._latency_callback.add(done_ns - entry_ns)
-        received = info.get('received_timestamp') if isinstance(info, dict) else None
-        if received:
-            self._latency_receipt.add(time.time_ns() - int(received))
+        if received_ns:
+            self._latency_receipt.add(time.time_ns() - int(received_ns))
         self._latency_stamp.add(self.get_clock().now().nanoseconds - result.stamp_ns)
         self._glove_rate.tick()
         if self._previous_state != BridgeState.STREAMING:
@@ -553,22 +562,27 @@ def build_arg_parser() -> argparse.ArgumentParser:
         epilog=('example: glove_bridge --ros-args --params-file config/glove_bridge.yaml '
                 '-p calibration_file:=my_glove.yaml'),
     )
+    add_executor_argument(parser, note=' (needed for the latency_receipt_* diagnostics: the '
+                                       'EventsExecutor gives no DDS message info)')
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``glove_bridge``; returns the exit code (2 on a configuration error)."""
     argv = list(sys.argv if argv is None else argv)
-    build_arg_parser().parse_args(strip_ros_args(argv[1:]))
-    return run_configured(GloveBridgeNode, argv)
+    options = build_arg_parser().parse_args(strip_ros_args(argv[1:]))
+    events = options.executor == 'events'
+    return run_configured(lambda: GloveBridgeNode(message_info=not events), argv,
+                          events_executor=events)
 
 
-def run_configured(make_node: Callable[[], Node], argv: Sequence[str]) -> int:
+def run_configured(make_node: Callable[[], Node], argv: Sequence[str], *,
+                   events_executor: bool) -> int:
     """:func:`run_node`, plus one clear line (exit 2) for a params file rcl cannot parse."""
     from rclpy._rclpy_pybind11 import RCLError
 
     try:
-        return run_node(make_node, args=argv)
+        return run_node(make_node, args=argv, events_executor=events_executor)
     except RCLError as err:
         text = str(err).split(', at ')[0]
         print(f'[FATAL] {text}', file=sys.stderr)

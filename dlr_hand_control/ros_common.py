@@ -293,6 +293,13 @@ def _raise_keyboard_interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
+def add_executor_argument(parser: Any, note: str = '') -> None:
+    """Add ``--executor {events,single}`` (default ``events``) to a node's parser."""
+    parser.add_argument('--executor', choices=('events', 'single'), default='events',
+                        help='rclpy executor: the experimental EventsExecutor (default, lower '
+                             'overhead per callback) or the SingleThreadedExecutor' + note)
+
+
 def add_realtime_priority_argument(parser: Any, what: str) -> None:
     """Add ``--realtime-priority N`` to a node's parser (see :func:`set_realtime_priority`)."""
     parser.add_argument('--realtime-priority', type=int, default=0, metavar='N',

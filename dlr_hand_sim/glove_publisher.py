@@ -249,7 +249,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     glove file error)."""
     argv = list(sys.argv if argv is None else argv)
     build_arg_parser().parse_args(strip_ros_args(argv[1:]))
-    return run_configured(GlovePublisherNode, argv)
+    # Not the EventsExecutor: on simulation time its timer fired twice at one clock time now
+    # and then (two frames with one stamp: the bridge rejected the second as stale, and a
+    # glove-record-csv file of the run had a repeated time and could not be replayed).
+    return run_configured(GlovePublisherNode, argv, events_executor=False)
 
 
 if __name__ == '__main__':

@@ -42,6 +42,7 @@ from dlr_hand_control.ros_common import (
     WARN,
     DiagnosticsPublisher,
     RateCounter,
+    add_executor_argument,
     add_realtime_priority_argument,
     diagnostic_status,
     run_node,
@@ -714,9 +715,7 @@ def build_arg_parser() -> argparse.ArgumentParser:
                      'parameters (see docs/interfaces.md) follow --ros-args, e.g. '
                      '--ros-args --params-file config/hand_sim.yaml -p sim_mode:=lockstep.'),
     )
-    parser.add_argument('--executor', choices=('events', 'single'), default='events',
-                        help='rclpy executor: the experimental EventsExecutor (default, lower '
-                             'overhead per callback) or the SingleThreadedExecutor')
+    add_executor_argument(parser)
     add_realtime_priority_argument(parser, 'keeps the 1 kHz timer on time on a loaded machine')
     return parser
 
