@@ -19,3 +19,27 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         if item.get_closest_marker('ros') is not None:
             item.add_marker(pytest.mark.flaky(reruns=ROS_RERUNS, reruns_delay=1))
+
+
+#: Why each rerun attempt failed (pytest-rerunfailures shows only that there was one): a flaky
+#: ROS test in CI is diagnosed from this section of the log, not by re-running it by hand.
+_RERUN_REASONS: list[tuple[str, list[str]]] = []
+
+
+def pytest_runtest_logreport(report: pytest.TestReport) -> None:
+    """Keep the error lines of every attempt that is rerun."""
+    if report.outcome == 'rerun':
+        lines = report.longreprtext.splitlines()
+        errors = [line for line in lines if line.startswith('E ')][:12] or lines[-12:]
+        _RERUN_REASONS.append((report.nodeid, errors))
+
+
+def pytest_terminal_summary(terminalreporter: pytest.TerminalReporter) -> None:
+    """A 'rerun reasons' section: test id and the first error lines of each failed attempt."""
+    if not _RERUN_REASONS:
+        return
+    terminalreporter.section('rerun reasons')
+    for nodeid, errors in _RERUN_REASONS:
+        terminalreporter.write_line(f'RERUN {nodeid}')
+        for line in errors:
+            terminalreporter.write_line(f'    {line[:300]}')
