@@ -97,6 +97,17 @@ def test_every_motion_starts_and_ends_flat_inside_the_sensor_ranges(path, motion
     assert np.all(values <= profile.upper + 1e-12)
 
 
+def test_a_second_poll_at_the_same_time_gives_no_frame():
+    """Two timer callbacks at one simulation time: one frame (the glove samples once)."""
+    source = MotionSource(load_profile(PROFILES[0]), MotionKind.POWER_GRASP, loop=False)
+    first = source.poll(700_000_000)
+    assert len(first) == 1 and first[0].t_ns == 700_000_000
+    assert source.poll(700_000_000) == []
+    later = source.poll(710_000_000)
+    assert len(later) == 1 and later[0].t_ns == 710_000_000
+    assert not np.array_equal(later[0].values, first[0].values)  # mid-grasp: it moved
+
+
 def _cyberglove_mapping() -> HandMapping:
     profile = load_profile(ROOT / 'config' / 'glove_profiles' / 'cyberglove_22.yaml')
     params = yaml.safe_load((ROOT / 'config' / 'glove_bridge.yaml').read_text())

@@ -313,6 +313,7 @@ class MotionSource:
             raise GloveError(msg)
         self.offset = _broadcast('distortion_offset_rad', distortion_offset_rad, profile.size)
         self._lower, self._upper = profile.lower, profile.upper
+        self._last_sample_ns: int | None = None
 
     @property
     def sensor_names(self) -> tuple[str, ...]:
@@ -325,7 +326,16 @@ class MotionSource:
         return position, phase
 
     def poll(self, t_ns: int) -> list[GloveSample]:
-        """One frame sampled at ``t_ns`` (a glove samples when asked)."""
+        """One frame sampled at ``t_ns`` (a glove samples when asked); none when the last
+        frame was sampled at ``t_ns`` already.
+
+        A timer can fire twice at one simulation time (rclpy's EventsExecutor did): a glove
+        never sends two frames with one time, and a recorded CSV with a repeated time cannot
+        be replayed.
+        """
+        if t_ns == self._last_sample_ns:
+            return []
+        self._last_sample_ns = t_ns
         position, phase = self.angles(t_ns)
         raw = self.gain * position + self.offset
         if self.noise_std_rad > 0.0:
