@@ -28,7 +28,6 @@ from trajectory_msgs.msg import JointTrajectory
 from dlr_hand_sim.plant.joints import JOINT_NAMES
 
 if TYPE_CHECKING:
-    from collections.abc import Iterator
     from pathlib import Path
 
     from ros_helpers import RosHarness
@@ -111,9 +110,9 @@ class Original:
     bag_frames: int  # GRASP_FRAMES or one more (see there)
 
 
-@pytest.fixture(scope='module')
-def original(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Original]:
-    tmp = tmp_path_factory.mktemp('live')
+def record_original(tmp: Path) -> Original:
+    """The live run: lockstep hand, the glove's power grasp, recorded to a CSV and a bag."""
+    tmp.mkdir(parents=True, exist_ok=True)
     csv_path, bag_path = tmp / 'grasp.csv', tmp / 'grasp_bag'
     with leased_harness(tmp, 'glove_live') as harness:
         states, references = _start_hand(harness)
@@ -135,7 +134,24 @@ def original(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Original]:
         assert harness.stop('bag_recorder') == 0, harness.log('bag_recorder')
         with AnyReader([bag_path]) as reader:
             bag_frames = sum(1 for _ in reader.messages())
-        yield Original(run, csv_path, bag_path, bag_frames)
+    return Original(run, csv_path, bag_path, bag_frames)
+
+
+@pytest.fixture(scope='module')
+def original(tmp_path_factory: pytest.TempPathFactory) -> Original:
+    return record_original(tmp_path_factory.mktemp('live'))
+
+
+def live_run(original: Original, request: pytest.FixtureRequest, tmp_path: Path) -> Original:
+    """The live run a replay is compared with; on a rerun attempt, a new one.
+
+    The difference measures both runs, and lockstep does not wait for the glove: a live run
+    whose frames reached the bridge late (a busy machine) made every replay differ by the same
+    0.65-0.68° RMS, and the reruns, comparing against that same module fixture, could not pass.
+    """
+    if getattr(request.node, 'execution_count', 1) > 1:
+        return record_original(tmp_path / 'live')
+    return original
 
 
 def _assert_same_motion(replay: HandRun, original: HandRun, logs: str = '') -> None:
@@ -177,7 +193,8 @@ def test_the_csv_and_the_bag_hold_every_frame_of_the_grasp_with_its_stamp(origin
     assert np.diff(csv_time_s).mean() == pytest.approx(0.01, abs=1e-4)
 
 
-def test_a_csv_replay_moves_the_hand_as_the_live_glove_did(original, tmp_path):
+def test_a_csv_replay_moves_the_hand_as_the_live_glove_did(original, request, tmp_path):
+    original = live_run(original, request, tmp_path)
     with leased_harness(tmp_path, 'glove_csv_replay') as harness:
         states, references = _start_hand(harness)
         harness.start_node('glove_publisher', 'glove_publisher', '--ros-args', '--params-file',
@@ -190,7 +207,8 @@ def test_a_csv_replay_moves_the_hand_as_the_live_glove_did(original, tmp_path):
 
 
 def test_a_bag_replay_paced_by_the_hand_clock_moves_the_hand_as_the_live_glove_did(
-        original, tmp_path):
+        original, request, tmp_path):
+    original = live_run(original, request, tmp_path)
     with leased_harness(tmp_path, 'glove_bag_replay') as harness:
         states, references = _start_hand(harness)
         player = harness.start_node(
