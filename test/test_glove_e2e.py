@@ -59,9 +59,17 @@ def _start_suite(harness, *glove_args: str) -> None:
                        'config/glove_publisher.yaml', *sim_time, *glove_args)
 
 
-def _tracking(references, states, *, after_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Per joint: RMS and max |joint − reference| [deg] over states later than ``after_s``."""
+def _tracking(references, states, *, after_s: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per joint: RMS and max |joint − reference| [deg] over states later than ``after_s``.
+
+    ``path``: against the path the references describe (point k is to be reached at its
+    stamp + time_from_start, linear in between: what the controller's quintics track).
+    ``held``: against the point last published at or before each state (zero-order hold),
+    which also counts the designed lead of one glove period (≈0.6° at 1 rad/s).
+    """
     ref_t = np.array([_stamp_s(m) for m in references])
+    due_t = ref_t + np.array([m.points[0].time_from_start.sec
+                              + m.points[0].time_from_start.nanosec * 1e-9 for m in references])
     order = list(references[0].joint_names)
     ref_pos = np.array([[m.points[0].positions[order.index(j)] for j in JOINT_NAMES]
                         for m in references])
@@ -70,10 +78,14 @@ def _tracking(references, states, *, after_s: float) -> tuple[np.ndarray, np.nda
     index = [list(states[0].names).index(j) for j in JOINT_NAMES]
     joint_pos = np.array([[m.position[i] for i in index] for m in states])
     keep = (state_t >= ref_t[0] + after_s) & (state_t <= ref_t[-1])
-    # The reference that was last published at or before each state (zero-order hold).
     held = ref_pos[np.searchsorted(ref_t, state_t[keep], side='right') - 1]
-    error_deg = np.degrees(np.abs(joint_pos[keep] - held))
-    return np.sqrt(np.mean(error_deg ** 2, axis=0)), error_deg.max(axis=0)
+    path = np.column_stack([np.interp(state_t[keep], due_t, ref_pos[:, j])
+                            for j in range(len(JOINT_NAMES))])
+    out = {}
+    for name, wanted in (('path', path), ('held', held)):
+        error_deg = np.degrees(np.abs(joint_pos[keep] - wanted))
+        out[name] = np.sqrt(np.mean(error_deg ** 2, axis=0)), error_deg.max(axis=0)
+    return out
 
 
 def test_hand_follows_a_power_grasp_from_the_glove(ros_harness):
@@ -85,12 +97,18 @@ def test_hand_follows_a_power_grasp_from_the_glove(ros_harness):
         _stamp_s(references.messages[-1]) - _stamp_s(references.messages[0])
         > POWER_GRASP_S - 0.2), seconds=240)
     assert len(states.messages) > 1000
-    rms_deg, max_deg = _tracking(references.messages, states.messages, after_s=0.5)
+    tracking = _tracking(references.messages, states.messages, after_s=0.5)
+    rms_deg, max_deg = tracking['path']
     span = np.degrees(np.ptp([m.points[0].positions for m in references.messages], axis=0))
     assert span.max() > 60.0  # a real fist, not a hand at rest
-    # The controllers reach each glove point with a quintic over the glove period (10 ms), so
-    # the joint trails the latest point by up to one period of motion (≈1° at 2 rad/s).
-    print(f'tracking: worst RMS {rms_deg.max():.3f}°, worst max {max_deg.max():.3f}°')
+    # Judged against the reference path (see _tracking). What remains is the controller's lag
+    # and the references' delivery in simulation time (lockstep does not wait for the glove):
+    # 0.63-0.78° RMS and 1.75-2.33° max in 4 runs (2026-12-22; against the held points
+    # 0.86-1.01° and 2.0-2.77°, which is what this test measured before, against these bounds).
+    held_rms, held_max = tracking['held']
+    print(f'tracking: worst RMS {rms_deg.max():.3f}°, worst max {max_deg.max():.3f}° against '
+          f'the reference path; {held_rms.max():.3f}° and {held_max.max():.3f}° against the '
+          'last published point')
     assert rms_deg.max() <= 1.0, dict(zip(JOINT_NAMES, rms_deg.round(3), strict=True))
     assert max_deg.max() <= 3.0, dict(zip(JOINT_NAMES, max_deg.round(3), strict=True))
 
