@@ -444,8 +444,13 @@ def test_recorder_disk_full(harness: RosHarness, capsys: pytest.CaptureFixture[s
                 steps.append((stamp_to_ns(msg.header.stamp), int(values['steps'])))
     end_ns = int(recovered.max())
     lost_s = (_log_time_ns(errors[0]) - end_ns) / 1e9
+    # Intervals the bag covers for the states: the recorder subscribes each topic as it
+    # discovers it, so /diagnostics can start before /hand/joint_states (seen: an interval
+    # 18 states short at the start), and the end is cut by the failure.
+    start_ns = int(recovered.min())
     mismatch = [int(np.count_nonzero((recovered > t0) & (recovered <= t1))) - (n1 - n0)
-                for (t0, n0), (t1, n1) in itertools.pairwise(steps) if t1 <= end_ns]
+                for (t0, n0), (t1, n1) in itertools.pairwise(steps)
+                if start_ns <= t0 and t1 <= end_ns]
     total = sum(t.message_count for t in info.topics.values())
     print(*notes, sep='\n')
     print(f'bag after repair: {recovered.size} joint states over '
