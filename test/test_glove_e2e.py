@@ -103,7 +103,7 @@ def test_hand_follows_a_power_grasp_from_the_glove(ros_harness):
     assert span.max() > 60.0  # a real fist, not a hand at rest
     # Judged against the reference path (see _tracking). What remains is the controller's lag
     # and the references' delivery in simulation time (lockstep does not wait for the glove):
-    # 0.63-0.78° RMS and 1.75-2.33° max in 4 runs (2026-12-22; against the held points
+    # 0.63-0.78° RMS and 1.75-2.33° max in 5 runs (2026-12-22; against the held points
     # 0.86-1.01° and 2.0-2.77°, which is what this test measured before, against these bounds).
     held_rms, held_max = tracking['held']
     print(f'tracking: worst RMS {rms_deg.max():.3f}°, worst max {max_deg.max():.3f}° against '
