@@ -440,7 +440,7 @@ def execute(options: RunOptions) -> tuple[Any, Any, RunOutcome]:
             run.call_trigger('/hand_sim/reset')
             # The hold was for the state before the reset. The reset's state can still miss a
             # controller whose reader matched hand_sim's writer after the driver's did: with
-            # the hold, the loop then stood 30 s until the re-publish (1 run in 4 here).
+            # the hold, the loop then stood 30 s until the re-publish (2 runs in 7 here).
             run.set_parameter('hand_sim', 'lockstep_republish_period', LOCKSTEP_REPUBLISH_S)
         else:
             run.wait_for("the controller's first cycles", lambda: len(states.blobs) > 20, 30.0)

@@ -520,7 +520,7 @@ def test_lockstep_republish_period_changes_at_runtime(ros_harness: RosHarness):
 
     ``dlr-hand experiment`` holds the state until its reset, then lowers the period: a reset
     state that missed a late-matched controller reader is sent again within 0.1 s (with the
-    hold, the loop stood 30 s; 1 of 4 CLI runs). Out-of-range values are refused.
+    hold, the loop stood 30 s; 2 of 7 CLI runs). Out-of-range values are refused.
     """
     harness = ros_harness
     harness.start_node('lockstep', 'hand_sim', '--ros-args', '--params-file',
