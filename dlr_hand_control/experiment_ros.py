@@ -59,6 +59,7 @@ from dlr_hand_control.experiments.from_topics import (
 from dlr_hand_control.experiments.metrics import METRICS
 from dlr_hand_control.experiments.runner import build_plant
 from dlr_hand_sim.plant import JOINT_NAMES, load_plant_params
+from dlr_hand_sim.sim_core import REPUBLISH_PERIOD_S
 
 if TYPE_CHECKING:
     import argparse
@@ -73,8 +74,6 @@ REALTIME_LEAD_S = 0.5
 REALTIME_SIM_PRIORITY = 10
 #: Lockstep: hand_sim's re-publish period while the driver connects everything [s wall].
 LOCKSTEP_HOLD_S = 30.0
-#: Lockstep: the re-publish period once the run has started (hand_sim's default) [s wall].
-LOCKSTEP_REPUBLISH_S = 0.5
 _STAMP = struct.Struct('<iI')
 _CONTROLLER_STATUS = 'joint_controller: controller'
 _SIM_STATUS = 'hand_sim: simulation'
@@ -441,7 +440,7 @@ def execute(options: RunOptions) -> tuple[Any, Any, RunOutcome]:
             # The hold was for the state before the reset. The reset's state can still miss a
             # controller whose reader matched hand_sim's writer after the driver's did: with
             # the hold, the loop then stood 30 s until the re-publish (2 runs in 7 here).
-            run.set_parameter('hand_sim', 'lockstep_republish_period', LOCKSTEP_REPUBLISH_S)
+            run.set_parameter('hand_sim', 'lockstep_republish_period', REPUBLISH_PERIOD_S)
         else:
             run.wait_for("the controller's first cycles", lambda: len(states.blobs) > 20, 30.0)
             # The newest stamp seen on any topic (one topic's queue may lag behind another's).

@@ -96,6 +96,10 @@ class NodeParam:
     read_only: bool = True
 
 
+#: hand_sim's default ``lockstep_republish_period`` [s wall].
+REPUBLISH_PERIOD_S = 0.5
+
+
 def node_params(joint_names: Sequence[str] = JOINT_NAMES) -> tuple[NodeParam, ...]:
     """The node's top-level parameters (``plant.*`` come from the plant's PARAM_SPECS)."""
     names = list(joint_names)
@@ -124,7 +128,7 @@ def node_params(joint_names: Sequence[str] = JOINT_NAMES) -> tuple[NodeParam, ..
                   'lockstep: the first step also waits until this many readers have matched '
                   '/clock (the nodes on simulation time: glove nodes, recorder), so that they '
                   'connect before the loop takes the CPU; 0: do not wait; [0, 100]'),
-        NodeParam('lockstep_republish_period', 0.5, 's (wall)',
+        NodeParam('lockstep_republish_period', REPUBLISH_PERIOD_S, 's (wall)',
                   'lockstep: re-publish the latest state (same stamp) when no step happened '
                   'for this long, so late joiners can answer; (0, 60]', read_only=False),
         NodeParam('diagnostics_rate', 2.0, 'Hz', '/diagnostics publish rate (wall time); '
@@ -147,7 +151,7 @@ class SimConfig:
     initial_positions_rad: tuple[float, ...] = (0.0,) * len(JOINT_NAMES)
     lockstep_joints: tuple[str, ...] = JOINT_NAMES
     lockstep_timeout_ns: int = NS_PER_S
-    republish_period_ns: int = NS_PER_S // 2
+    republish_period_ns: int = round(REPUBLISH_PERIOD_S * NS_PER_S)
     lockstep_clock_subscribers: int = 0
     diagnostics_rate_hz: float = 2.0
     engine: str = 'reference'
@@ -256,7 +260,7 @@ def sim_config_from_parameters(values: Mapping[str, object]) -> SimConfig:
         lockstep_joints=lockstep,
         lockstep_timeout_ns=validate_lockstep_timeout(values.get('lockstep_timeout', 1.0)),
         republish_period_ns=validate_republish_period(
-            values.get('lockstep_republish_period', 0.5)),
+            values.get('lockstep_republish_period', REPUBLISH_PERIOD_S)),
         diagnostics_rate_hz=_number('diagnostics_rate', values.get('diagnostics_rate', 2.0),
                                     0.0, 100.0, 'Hz'),
         engine=_engine(values.get('engine', 'reference')),
